@@ -9,7 +9,7 @@ namespace insfusion::py_bind {
 namespace {
 
 py::dict run_batch_py(const py::object& params_obj, const py::object& init_obj, const py::array& imu,
-                      const py::array& gnss, const py::array& mag) {
+                      const py::array& gnss, const py::array& mag, const py::object& imu_increment_var) {
   const FilterParams params = params_from_py(params_obj);
   const InitialState init = initial_from_py(init_obj);
   BatchInputs in;
@@ -17,6 +17,15 @@ py::dict run_batch_py(const py::object& params_obj, const py::object& init_obj, 
   in.gnss = checked_rows(gnss, "gnss", kGnssCols, in.n_gnss);
   in.mag = checked_rows(mag, "mag", kMagCols, in.n_mag);
   if (in.n_imu < 1) throw py::value_error("imu: expected at least one row");
+  py::array var_rows;  // holds the array alive while the driver reads it
+  if (!imu_increment_var.is_none()) {
+    std::size_t n_var = 0;
+    var_rows = imu_increment_var.cast<py::array>();
+    in.imu_increment_var = checked_rows(var_rows, "imu_increment_var", kImuVarCols, n_var);
+    if (n_var != in.n_imu)
+      throw py::value_error("imu_increment_var: expected " + std::to_string(in.n_imu) + " rows (one per imu row), got " +
+                            std::to_string(n_var));
+  }
   const auto n = static_cast<py::ssize_t>(in.n_imu);
   py::array_t<double> nav({n, py::ssize_t(kNavCols)});
   py::array_t<double> std_dev({n, py::ssize_t(kStdCols)});
@@ -60,8 +69,9 @@ py::array_t<double> free_inertial_py(const py::object& init_obj, const py::array
 
 void bind_batch(py::module_& m) {
   m.def("run_batch", &run_batch_py, py::arg("params"), py::arg("init"), py::arg("imu"), py::arg("gnss"),
-        py::arg("mag"),
-        "Run the navigator over whole arrays (docs/algorithm.md §8-9). Returns a dict of arrays: "
+        py::arg("mag"), py::arg("imu_increment_var") = py::none(),
+        "Run the navigator over whole arrays (docs/algorithm.md §8-9); imu_increment_var (N,2) optional. "
+        "Returns a dict of arrays: "
         "nav (N,10), std (N,15), cov_blocks (N,3,3,3), bias (N,6), innovations (R,10).");
   m.def("free_inertial", &free_inertial_py, py::arg("init"), py::arg("imu"),
         "Free inertial navigation over raw increments imu (N,7) from the initial state; (N,10) rows.");

@@ -37,8 +37,11 @@ void bind_navigator(py::module_& m) {
            }),
            py::arg("params"), py::arg("init"), py::arg("t0_s"))
       .def("push_imu",
-           [](Navigator& n, double t_s, const Vec3& dtheta_b, const Vec3& dvel_b) { n.push_imu(t_s, dtheta_b, dvel_b); },
-           py::arg("t_s"), py::arg("dtheta_b_rad"), py::arg("dvel_b_m_s"))
+           [](Navigator& n, double t_s, const Vec3& dtheta_b, const Vec3& dvel_b, double var_att, double var_vel) {
+             n.push_imu(t_s, dtheta_b, dvel_b, var_att, var_vel);
+           },
+           py::arg("t_s"), py::arg("dtheta_b_rad"), py::arg("dvel_b_m_s"), py::arg("var_att") = 0.0,
+           py::arg("var_vel") = 0.0)
       .def("push_gnss",
            [](Navigator& n, double t_s, double lat_rad, double lon_rad, double height_m, const Vec3& std_ned_m,
               const py::object& vel_n_m_s, const py::object& std_vel_m_s) {

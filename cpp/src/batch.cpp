@@ -89,6 +89,13 @@ void validate_batch_inputs(const BatchInputs& in) {
   if (in.n_imu < 1) throw std::invalid_argument("imu: expected at least one row");
   check_finite("imu", in.imu, in.n_imu, kImuCols, kImuCols);
   check_time("imu", in.imu, in.n_imu, kImuCols, true);
+  if (in.imu_increment_var) {
+    check_finite("imu_increment_var", in.imu_increment_var, in.n_imu, kImuVarCols, kImuVarCols);
+    for (std::size_t i = 0; i < in.n_imu * kImuVarCols; ++i)
+      if (in.imu_increment_var[i] < 0.0)
+        throw std::invalid_argument("imu_increment_var: row " + std::to_string(i / kImuVarCols) + ", column " +
+                                    std::to_string(i % kImuVarCols) + ": expected a variance >= 0");
+  }
   // GNSS: velocity columns may be NaN (absent); a velocity std is needed only with a velocity.
   check_finite("gnss", in.gnss, in.n_gnss, kGnssCols, 4);
   for (std::size_t i = 0; i < in.n_gnss; ++i) {
@@ -134,7 +141,9 @@ void run_batch(const FilterParams& params, InitialState init, const BatchInputs&
   for (std::size_t k = 1; k < in.n_imu; ++k) {
     const double* row = in.imu + k * kImuCols;
     push_until(row[0] + tol);
-    nav.push_imu(row[0], Vec3(row[1], row[2], row[3]), Vec3(row[4], row[5], row[6]));
+    const double* var = in.imu_increment_var ? in.imu_increment_var + k * kImuVarCols : nullptr;
+    nav.push_imu(row[0], Vec3(row[1], row[2], row[3]), Vec3(row[4], row[5], row[6]), var ? var[0] : 0.0,
+                 var ? var[1] : 0.0);
     drain_records(nav, out);
     write_state_row(nav, k, out);
   }

@@ -226,3 +226,55 @@ TEST_CASE("bad batch input is rejected with the array, row and column named") {
   imu[16] = NAN;
   CHECK_THROWS_WITH_AS(validate_batch_inputs(in), doctest::Contains("imu: row 2, column 2"), std::invalid_argument);
 }
+
+TEST_CASE("an increment variance adds to the attitude and velocity blocks however the step is split") {
+  // Stationary and level over one short step, F dt ~ 1e-6: P grows by Q to first order.
+  const Mat3 C_nb = Mat3::Identity();
+  const double dt = 1.0 / 128.0;
+  const Vec3 dtheta = omega_ie_n(kLat) * dt;
+  const Vec3 dvel = -gravity_n(kLat, kHeight) * dt;
+  const double var_att = 1e-6, var_vel = 4e-4;
+  Navigator plain(paper_like_params(), stationary_start(C_nb));
+  Navigator whole(paper_like_params(), stationary_start(C_nb));
+  Navigator split(paper_like_params(), stationary_start(C_nb));
+  plain.push_imu(dt, dtheta, dvel);
+  whole.push_imu(dt, dtheta, dvel, var_att, var_vel);
+  GnssFix uninformative = fix_at(0.3 * dt);
+  uninformative.std_ned_m = Vec3::Constant(1e9);
+  uninformative.std_vel_m_s = Vec3::Constant(1e9);
+  split.push_gnss(uninformative);
+  split.push_imu(dt, dtheta, dvel, var_att, var_vel);
+  const StateMat added = whole.covariance() - plain.covariance();
+  for (int i = 0; i < 3; ++i) {
+    CHECK(added(kAtt + i, kAtt + i) == doctest::Approx(var_att).epsilon(1e-4));
+    CHECK(added(kVel + i, kVel + i) == doctest::Approx(var_vel).epsilon(1e-4));
+    CHECK(added(kPos + i, kPos + i) < 1e-3 * var_vel);  // only through F dt
+    CHECK(added(kGyroBias + i, kGyroBias + i) == 0.0);
+  }
+  const StateMat split_added = split.covariance() - plain.covariance();
+  CHECK((split_added - added).norm() < 1e-3 * added.norm());
+  CHECK_THROWS_AS(split.push_imu(2 * dt, dtheta, dvel, -1e-9, 0.0), std::invalid_argument);
+  CHECK_THROWS_AS(split.push_imu(2 * dt, dtheta, dvel, 0.0, NAN), std::invalid_argument);
+}
+
+TEST_CASE("the batch driver passes each row's increment variance and checks it") {
+  std::vector<double> imu, var;
+  const double dt = 0.01;
+  for (int k = 0; k < 4; ++k) {
+    const Vec3 dvel = -gravity_n(kLat, kHeight) * dt;
+    imu.insert(imu.end(), {k * dt, 0, 0, 0, dvel(0), dvel(1), k == 0 ? 0.0 : dvel(2)});
+    var.insert(var.end(), {1e-6 * k, 1e-4 * k});
+  }
+  BatchInputs in{imu.data(), 4, nullptr, 0, nullptr, 0, var.data()};
+  std::vector<double> nav(4 * kNavCols), sd(4 * kStdCols), cov(4 * kCovBlockCols), bias(4 * kBiasCols);
+  BatchOutputs out{nav.data(), sd.data(), cov.data(), bias.data(), nullptr, 0};
+  run_batch(paper_like_params(), stationary_start(Mat3::Identity()), in, out);
+  Navigator stream(paper_like_params(), stationary_start(Mat3::Identity()));
+  for (int k = 1; k < 4; ++k)
+    stream.push_imu(k * dt, Vec3::Zero(), Vec3(imu[7 * k + 4], imu[7 * k + 5], imu[7 * k + 6]), var[2 * k],
+                    var[2 * k + 1]);
+  for (int i = 0; i < kNumStates; ++i) CHECK(sd[3 * kStdCols + i] == std::sqrt(stream.covariance()(i, i)));
+  var[5] = -1e-3;
+  CHECK_THROWS_WITH_AS(validate_batch_inputs(in), doctest::Contains("imu_increment_var: row 2, column 1"),
+                       std::invalid_argument);
+}

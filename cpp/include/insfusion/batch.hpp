@@ -4,6 +4,7 @@
 //   imu  (N, 7)  [t, dtheta xyz, dvel xyz]      increments over (t_{k-1}, t_k]
 //   gnss (M, 13) [t, lat, lon, h, vN, vE, vD, std_n, std_e, std_d, std_vn, std_ve, std_vd]
 //   mag  (K, 7)  [t, m_b xyz, m_n NED]          tesla
+//   imu_increment_var (N, 2) [var_att rad^2, var_vel (m/s)^2], optional (nullptr: zeros)
 // The driver is compiled into the static library (cpp/src/batch.cpp).
 #pragma once
 
@@ -13,7 +14,7 @@
 
 namespace insfusion {
 
-constexpr int kImuCols = 7, kGnssCols = 13, kMagCols = 7;
+constexpr int kImuCols = 7, kGnssCols = 13, kMagCols = 7, kImuVarCols = 2;
 constexpr int kNavCols = 10, kStdCols = kNumStates, kCovBlockCols = 27, kBiasCols = 6, kInnovationCols = 10;
 
 struct BatchInputs {
@@ -23,6 +24,7 @@ struct BatchInputs {
   std::size_t n_gnss = 0;
   const double* mag = nullptr;
   std::size_t n_mag = 0;
+  const double* imu_increment_var = nullptr;  // (n_imu, 2) rows, or nullptr: zeros
 };
 
 /// Caller-owned output buffers, row-major; innovations needs room for 2 n_gnss + n_mag rows.

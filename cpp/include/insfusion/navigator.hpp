@@ -73,16 +73,21 @@ class Navigator {
     num_records_ = 0;
   }
 
-  /// IMU increments (raw, uncompensated) over (t, t_k].
-  void push_imu(double t_k, const Vec3& dtheta_raw_b, const Vec3& dvel_raw_b) {
+  /// IMU increments (raw, uncompensated) over (t, t_k]; var_att (rad^2) and var_vel ((m/s)^2)
+  /// are the per-axis variance of an error in them that the noise model does not hold (§8).
+  void push_imu(double t_k, const Vec3& dtheta_raw_b, const Vec3& dvel_raw_b, double var_att = 0.0,
+                double var_vel = 0.0) {
     num_records_ = 0;
     if (!std::isfinite(t_k) || !dtheta_raw_b.allFinite() || !dvel_raw_b.allFinite())
       throw std::invalid_argument("push_imu: expected finite time and increments");
+    if (!(var_att >= 0.0) || !(var_vel >= 0.0) || !std::isfinite(var_att) || !std::isfinite(var_vel))
+      throw std::invalid_argument("push_imu: expected finite, non-negative var_att and var_vel");
     if (!(t_k > t_s_))
       throw std::invalid_argument("push_imu: time " + std::to_string(t_k) +
                                   " does not come after the state time " + std::to_string(t_s_));
     const double tol = params_.time_tolerance_s;
     Vec3 dtheta_rem = dtheta_raw_b, dvel_rem = dvel_raw_b;
+    double var_att_rem = var_att, var_vel_rem = var_vel;
     while (queue_size_ > 0 && queue_[0].t_s <= t_k + tol) {
       const Pending p = queue_[0];
       for (int i = 1; i < queue_size_; ++i) queue_[i - 1] = queue_[i];
@@ -90,20 +95,23 @@ class Navigator {
       if (t_k - p.t_s > tol) {
         if (p.t_s - t_s_ > tol) {  // split the step at the measurement's time
           const double lam = (p.t_s - t_s_) / (t_k - t_s_);
-          propagate(lam * dtheta_rem, lam * dvel_rem, p.t_s - t_s_);
+          propagate(lam * dtheta_rem, lam * dvel_rem, lam * var_att_rem, lam * var_vel_rem, p.t_s - t_s_);
           dtheta_rem *= 1.0 - lam;
           dvel_rem *= 1.0 - lam;
+          var_att_rem *= 1.0 - lam;
+          var_vel_rem *= 1.0 - lam;
           t_s_ = p.t_s;
         }
       } else if (t_k - t_s_ > tol) {  // within tol of t_k: finish the step, then apply
-        propagate(dtheta_rem, dvel_rem, t_k - t_s_);
+        propagate(dtheta_rem, dvel_rem, var_att_rem, var_vel_rem, t_k - t_s_);
         dtheta_rem.setZero();
         dvel_rem.setZero();
+        var_att_rem = var_vel_rem = 0.0;
         t_s_ = t_k;
       }
       apply(p);
     }
-    if (t_k - t_s_ > tol) propagate(dtheta_rem, dvel_rem, t_k - t_s_);
+    if (t_k - t_s_ > tol) propagate(dtheta_rem, dvel_rem, var_att_rem, var_vel_rem, t_k - t_s_);
     t_s_ = t_k;
   }
 
@@ -181,8 +189,9 @@ class Navigator {
     ++queue_size_;
   }
 
-  /// Mechanize the raw increments over dt and propagate the covariance (§3, §4).
-  void propagate(const Vec3& dtheta_raw_b, const Vec3& dvel_raw_b, double dt) {
+  /// Mechanize the raw increments over dt and propagate the covariance (§3, §4), with the
+  /// increment variance added to Q (§8).
+  void propagate(const Vec3& dtheta_raw_b, const Vec3& dvel_raw_b, double var_att, double var_vel, double dt) {
     ImuIncrement cur;
     cur.dtheta_b = dtheta_raw_b - gyro_bias_ * dt;
     cur.dvel_b = dvel_raw_b - accel_bias_ * dt;
@@ -191,7 +200,9 @@ class Navigator {
     const Vec3 f_b = cur.dvel_b / dt;
     error_model_jacobians(nav_, f_b, params_.noise, F_, G_);
     // P = Phi P Phi^T + Qd (§4), computed in the cheapest equivalent form.
-    const StateMat Q = process_noise(G_, qc_, dt);
+    StateMat Q = process_noise(G_, qc_, dt);
+    Q.diagonal().segment<3>(kAtt).array() += var_att;
+    Q.diagonal().segment<3>(kVel).array() += var_vel;
     if (params_.second_order_phi)
       kalman_predict_trapezoidal(P_, transition_matrix(F_, dt, true), Q);
     else
