@@ -7,9 +7,11 @@
 2. Whole runs (§7-§9): run_batch of both engines on a synthetic manoeuvring vehicle (100 Hz IMU
    with biases and noise, 1 Hz GNSS off the IMU samples with a lever arm, some fixes without
    velocity, a stale fix before the first IMU sample, a magnetometer at every IMU epoch with one
-   sample outside the magnitude gate). Plain, second-order Phi, NIS gates on, and magnetometer
-   off. Tolerance 1e-9 relative, with a scale for each physical quantity.
-3. The streaming C++ Navigator against the C++ batch driver: bit-for-bit identical.
+   sample outside the magnitude gate). Plain, second-order Phi, NIS gates on, magnetometer
+   off, and an increment variance (§8 imu_increment_var, nonzero on the split steps).
+   Tolerance 1e-9 relative, with a scale for each physical quantity.
+3. The streaming C++ Navigator against the C++ batch driver: bit-for-bit identical; and, with
+   an increment variance, against the streaming reference Navigator.
 4. Bad inputs to _core.run_batch: ValueError naming the array, never a crash.
 
 How differences are measured: |a - b| <= rtol * scale, where the scale is the largest |b| of
@@ -40,6 +42,7 @@ from insfusion.reference import error_model as ref_em
 from insfusion.reference import kalman as ref_kalman
 from insfusion.reference import measurements as ref_meas
 from insfusion.reference import rotation as ref_rot
+from insfusion.reference import Navigator as RefNavigator
 from insfusion.reference import run_batch as ref_run_batch
 from insfusion.reference.mechanization import NavState, strapdown_step
 
@@ -580,8 +583,32 @@ def scenario():
                           gyro_markov_sigma_rad_s=5e-4, gyro_markov_time_s=500.0,
                           accel_markov_sigma_m_s2=0.1, accel_markov_time_s=500.0,
                           mag_white_T=0.3e-6, lever_arm_b_m=LEVER_B_M.copy())
+    split_rows = _split_rows(t, np.r_[gnss[:, 0], mag[:, 0]], params.time_tolerance_s)
     return {"params": params, "init": init, "imu": imu, "gnss": gnss, "mag": mag, "truth": nav,
-            "t_gated_mag": t_gated_mag}
+            "t_gated_mag": t_gated_mag, "split_rows": split_rows,
+            "imu_increment_var": _increment_var(n, split_rows)}
+
+
+def _split_rows(t, t_meas, tol):
+    """IMU rows k whose step (t_{k-1}, t_k] a measurement splits (more than tol from both ends)."""
+    k = np.searchsorted(t, t_meas)
+    inside = (k >= 1) & (k < len(t))
+    k, t_meas = k[inside], t_meas[inside]
+    return np.unique(k[(t[k] - t_meas > tol) & (t_meas - t[k - 1] > tol)])
+
+
+def _increment_var(n, split_rows):
+    """imu_increment_var (§8) for the scenario: random, 250 times the white noise of a step on
+    average (like a few dropped samples), zero on about 40 % of the rows but nonzero on every
+    split step; row 0 (ignored) is large."""
+    rng = np.random.default_rng(77)
+    var = np.column_stack([rng.exponential(1e-7, n), rng.exponential(1e-5, n)])  # rad^2, (m/s)^2
+    var[rng.random(n) < 0.4] = 0.0
+    var[rng.random(n) < 0.1, 0] = 0.0                       # attitude only / velocity only
+    var[rng.random(n) < 0.1, 1] = 0.0
+    var[split_rows] = [2e-7, 3e-5]
+    var[0] = [0.5, 3.0]
+    return var
 
 
 VARIANTS = {
@@ -595,19 +622,33 @@ if "mag_nis_gate" in {f.name for f in dataclasses.fields(FilterParams)}:   # §5
     VARIANTS["nis_gates"]["mag_nis_gate"] = 11.34
 
 
+# Variants that give run_batch an optional input array of the scenario instead of changing a
+# parameter: variant -> keyword (and scenario key)
+INPUT_VARIANTS = {"increment_var": "imu_increment_var"}
+
+
+def _variant_args(scenario, name):
+    """(params, positional run_batch arguments, keyword arguments) of a variant."""
+    params = dataclasses.replace(scenario["params"], **VARIANTS.get(name, {}))
+    args = (params, scenario["init"], scenario["imu"], scenario["gnss"], scenario["mag"])
+    keyword = INPUT_VARIANTS.get(name)
+    kwargs = {keyword: scenario[keyword]} if keyword else {}
+    return params, args, kwargs
+
+
 @pytest.fixture(scope="module")
 def _run_cache():
     return {}
 
 
-@pytest.fixture(scope="module", params=list(VARIANTS))
+@pytest.fixture(scope="module", params=list(VARIANTS) + list(INPUT_VARIANTS))
 def runs(request, scenario, _run_cache):
     """(variant, params, C++ result, reference result), each variant run once per module."""
     name = request.param
     if name not in _run_cache:
-        params = dataclasses.replace(scenario["params"], **VARIANTS[name])
-        args = (params, scenario["init"], scenario["imu"], scenario["gnss"], scenario["mag"])
-        _run_cache[name] = (name, params, core.run_batch(*args), ref_run_batch(*args))
+        params, args, kwargs = _variant_args(scenario, name)
+        _run_cache[name] = (name, params, core.run_batch(*args, **kwargs),
+                            ref_run_batch(*args, **kwargs))
     return _run_cache[name]
 
 
@@ -762,6 +803,34 @@ def test_run_second_order_phi_changes_the_result(scenario):
           key="run.std[short second_order_phi]")
 
 
+def test_run_increment_var_changes_the_result(scenario):
+    """Both engines read imu_increment_var (else that variant would compare the plain run), on
+    the split steps too; all zeros is exactly no array."""
+    n = 600
+    args = (scenario["params"], scenario["init"], scenario["imu"][:n], scenario["gnss"],
+            scenario["mag"])
+    var = scenario["imu_increment_var"][:n]
+    split = scenario["split_rows"][scenario["split_rows"] < n]
+    assert len(split) >= 5 and np.all(var[split] > 0.0)
+    assert np.sum(np.all(var[1:] == 0.0, axis=1)) >= 0.3 * n
+    only_split = np.zeros_like(var)
+    only_split[split] = var[split]
+    for engine in (core.run_batch, ref_run_batch):
+        none = engine(*args)
+        zeros = engine(*args, imu_increment_var=np.zeros((n, 2)))
+        for key in none:
+            assert np.array_equal(zeros[key], none[key], equal_nan=True), (engine, key)
+        with_var = engine(*args, imu_increment_var=var)
+        assert np.all(with_var["std"][-1, 3:9] > none["std"][-1, 3:9]), engine
+        # the variance of a split step is added (not only that of the whole steps)
+        split_var = engine(*args, imu_increment_var=only_split)
+        assert np.all(split_var["std"][split[0], 3:9] > none["std"][split[0], 3:9]), engine
+    c = core.run_batch(*args, imu_increment_var=only_split)
+    r = ref_run_batch(*args, imu_increment_var=only_split)
+    check("run[short,split rows only].std", c["std"], r["std"], RUN_RTOL,
+          key="run.std[short increment_var split rows only]")
+
+
 def test_run_single_imu_row(scenario):
     """One IMU row: only the initial state, after the measurements within tol of t_0."""
     imu = scenario["imu"][:1].copy()
@@ -776,11 +845,12 @@ def test_run_single_imu_row(scenario):
                                                + [STATUS_STALE, STATUS_USED])
 
 
-def test_run_imu_step_shorter_than_tolerance(scenario):
+@pytest.mark.parametrize("with_var", [False, True], ids=["no-var", "increment_var"])
+def test_run_imu_step_shorter_than_tolerance(scenario, with_var):
     """One IMU step of 0.4 us (< time_tolerance_s = 1 us): §8 says its increments are not
-    mechanized ("skipped if t_k - t <= tol"). Both engines drop them, but the C++ moves the
-    state time to t_k while the reference keeps t_{k-1}, so the reference's next step
-    integrates gravity and the frame rates over 0.4 us more than its increments cover."""
+    mechanized ("skipped if t_k - t <= tol"), and the state time still becomes t_k. Both engines
+    drop them and move on to t_k, so the next step covers exactly its own increments.
+    With an increment variance, the skipped step's (large) variance is dropped too (§8)."""
     n = 301
     imu = np.insert(scenario["imu"][:n], 151, scenario["imu"][150], axis=0)
     imu[151, 0] = imu[150, 0] + 0.4e-6
@@ -788,7 +858,13 @@ def test_run_imu_step_shorter_than_tolerance(scenario):
     gnss = scenario["gnss"][scenario["gnss"][:, 0] <= imu[-1, 0]]
     mag = scenario["mag"][scenario["mag"][:, 0] <= imu[-1, 0]]
     args = (scenario["params"], scenario["init"], imu, gnss, mag)
-    c, r = core.run_batch(*args), ref_run_batch(*args)
+    kwargs = {}
+    if with_var:
+        var = np.insert(scenario["imu_increment_var"][:n], 151, [1e-2, 1.0], axis=0)
+        kwargs = {"imu_increment_var": var}
+        skipped = core.run_batch(*args, imu_increment_var=_set(var, 151, 0.0))
+        assert np.array_equal(core.run_batch(*args, **kwargs)["std"], skipped["std"])
+    c, r = core.run_batch(*args, **kwargs), ref_run_batch(*args, **kwargs)
     problems = []
     for label, a, b, scale in (("nav.t", c["nav"][:, 0], r["nav"][:, 0], 1.0),
                                ("nav.vel_n", c["nav"][:, 4:7], r["nav"][:, 4:7], None),
@@ -803,10 +879,11 @@ def test_run_imu_step_shorter_than_tolerance(scenario):
 
 # ---- 3. streaming C++ Navigator = C++ batch ----------------------------------------------------
 
-def _stream(params, init, imu, gnss, mag):
+def _stream(params, init, imu, gnss, mag, imu_increment_var=None):
     """Drive _core.Navigator exactly as the batch driver does (§8): before IMU sample k, every
-    fix with t <= t_k + tol, then every magnetometer sample with t <= t_k + tol, then push_imu.
-    Fixes without velocity are pushed alternately with vel=None and with the NaN arrays."""
+    fix with t <= t_k + tol, then every magnetometer sample with t <= t_k + tol, then push_imu
+    (with row k of imu_increment_var, when given, as var_att, var_vel). Fixes without velocity
+    are pushed alternately with vel=None and with the NaN arrays."""
     tol = params.time_tolerance_s
     nav = core.Navigator(params, init, float(imu[0, 0]))
     n = len(imu)
@@ -848,19 +925,22 @@ def _stream(params, init, imu, gnss, mag):
     store(0)
     for k in range(1, n):
         push_due(imu[k, 0] + tol)
-        nav.push_imu(imu[k, 0], imu[k, 1:4], imu[k, 4:7])
+        if imu_increment_var is None:
+            nav.push_imu(imu[k, 0], imu[k, 1:4], imu[k, 4:7])
+        else:
+            nav.push_imu(imu[k, 0], imu[k, 1:4], imu[k, 4:7], var_att=imu_increment_var[k, 0],
+                         var_vel=imu_increment_var[k, 1])
         records.append(nav.last_innovations())
         store(k)
     out["innovations"] = np.concatenate(records) if records else np.empty((0, 10))
     return out
 
 
-@pytest.mark.parametrize("variant", list(VARIANTS))
+@pytest.mark.parametrize("variant", list(VARIANTS) + list(INPUT_VARIANTS))
 def test_streaming_equals_batch(scenario, variant):
-    params = dataclasses.replace(scenario["params"], **VARIANTS[variant])
-    args = (params, scenario["init"], scenario["imu"], scenario["gnss"], scenario["mag"])
-    batch = core.run_batch(*args)
-    stream = _stream(*args)
+    _, args, kwargs = _variant_args(scenario, variant)
+    batch = core.run_batch(*args, **kwargs)
+    stream = _stream(*args, **kwargs)
     for key in ("nav", "std", "cov_blocks", "bias", "innovations"):
         a, b = stream[key], batch[key]
         assert a.shape == b.shape, f"{key}: streaming {a.shape}, batch {b.shape}"
@@ -869,6 +949,45 @@ def test_streaming_equals_batch(scenario, variant):
             first = tuple(bad[0])
             raise AssertionError(f"{variant}: {key} differs at {len(bad)} places, first {first}: "
                                  f"streaming {a[first]!r}, batch {b[first]!r}")
+
+
+def test_streaming_increment_var_against_reference_navigator(scenario):
+    """push_imu(..., var_att=, var_vel=) of both streaming navigators (§8), the fixes pushed a
+    second ahead so that they wait in the queue and split the steps; P after every step."""
+    n = 801
+    params, init = scenario["params"], scenario["init"]
+    imu, var = scenario["imu"][:n], scenario["imu_increment_var"][:n]
+    gnss = scenario["gnss"]
+    gnss = gnss[(gnss[:, 0] > imu[0, 0] + params.time_tolerance_s) & (gnss[:, 0] < imu[-1, 0])]
+    c = core.Navigator(params, init, float(imu[0, 0]))
+    r = RefNavigator(params, init, t0_s=imu[0, 0])
+    P_c, P_r, records_c = np.empty((n, 15, 15)), np.empty((n, 15, 15)), []
+    P_c[0], P_r[0] = c.covariance, r.P
+    ig = 0
+    for k in range(1, n):
+        while ig < len(gnss) and gnss[ig, 0] <= imu[k, 0] + 1.0:
+            g = gnss[ig]
+            c.push_gnss(g[0], g[1], g[2], g[3], g[7:10], g[4:7], g[10:13])
+            r.push_gnss(g[0], g[1], g[2], g[3], g[4:7], g[7:10], g[10:13])
+            records_c.append(c.last_innovations())
+            ig += 1
+        c.push_imu(imu[k, 0], imu[k, 1:4], imu[k, 4:7], var_att=var[k, 0], var_vel=var[k, 1])
+        r.push_imu(imu[k, 0], imu[k, 1:4], imu[k, 4:7], var_att=var[k, 0], var_vel=var[k, 1])
+        records_c.append(c.last_innovations())
+        P_c[k], P_r[k] = c.covariance, r.P
+    assert ig == len(gnss) >= 7
+    std_c, std_r = np.sqrt(np.einsum("kii->ki", P_c)), np.sqrt(np.einsum("kii->ki", P_r))
+    for j, label in enumerate(STATE_LABELS):
+        check(f"stream[increment_var].std.{label}", std_c[:, j], std_r[:, j], RUN_RTOL,
+              key="stream.std[increment_var]")
+    split = scenario["split_rows"][scenario["split_rows"] < n]
+    assert len(split) >= 7
+    for k in split:
+        check_covariance(f"stream[increment_var].P[{k}]", P_c[k], P_r[k], RUN_RTOL,
+                         key="stream.P_split_steps[increment_var]")
+    check_covariance("stream[increment_var].P[end]", P_c[-1], P_r[-1], RUN_RTOL,
+                     key="stream.P_end[increment_var]")
+    compare_innovations("stream increment_var", np.concatenate(records_c), r.records)
 
 
 def test_streaming_rejects_time_going_backwards(scenario):
@@ -960,6 +1079,59 @@ def test_bad_input_raises_value_error_naming_the_array(case_id, name, imu, gnss,
         assert other not in message, f"message names {other!r} too: {message}"
 
 
+def _bad_increment_var_cases():
+    """(id, imu_increment_var, (row, column) of the bad value or None, also bad for the
+    reference) for the inputs of _small_inputs."""
+    n = len(_small_inputs()[2])
+    var = np.full((n, 2), 1e-8)
+    return [
+        ("negative-var-att", _set(var, (3, 0), -1e-12), (3, 0), True),
+        ("nan-var-vel", _set(var, (5, 1), np.nan), (5, 1), True),
+        ("inf-var-att", _set(var, (10, 0), np.inf), (10, 0), True),
+        ("nan-row-0", _set(var, (0, 1), np.nan), (0, 1), True),   # ignored, but still invalid
+        ("one-row-short", var[:-1].copy(), None, True),
+        ("3-columns", np.zeros((n, 3)), None, True),
+        ("1d", np.zeros(n), None, True),
+        # §9 C-contiguous float64: the reference (NumPy) converts these, the C++ rejects them
+        ("float32", var.astype(np.float32), None, False),
+        ("fortran-order", np.asfortranarray(var), None, False),
+        ("strided-columns", np.repeat(var, 2, axis=1)[:, ::2], None, False),
+    ]
+
+
+BAD_INCREMENT_VAR_CASES = _bad_increment_var_cases()
+
+
+@pytest.mark.parametrize("case_id, var, at, bad_for_reference", BAD_INCREMENT_VAR_CASES,
+                         ids=[c[0] for c in BAD_INCREMENT_VAR_CASES])
+def test_bad_increment_var_raises_value_error_naming_it(case_id, var, at, bad_for_reference):
+    """§8-9: a negative or non-finite variance, or a wrong shape, is a ValueError naming
+    imu_increment_var (with the row and column of a bad value) in both engines."""
+    args = _small_inputs()
+    engines = [core.run_batch, ref_run_batch] if bad_for_reference else [core.run_batch]
+    for engine in engines:
+        with pytest.raises(ValueError) as err:
+            engine(*args, imu_increment_var=var)
+        message = str(err.value)
+        assert message.startswith("imu_increment_var:"), message
+        if at is not None:
+            assert message.startswith(f"imu_increment_var: row {at[0]}, column {at[1]}"), message
+    if not bad_for_reference:
+        ref_run_batch(*args, imu_increment_var=var)
+
+
+@pytest.mark.parametrize("name, value", [("var_att", -1e-12), ("var_vel", np.nan),
+                                         ("var_att", np.inf)])
+def test_bad_push_imu_variance_raises_value_error_in_both_navigators(name, value):
+    params, init, imu, *_ = _small_inputs()
+    c = core.Navigator(params, init, float(imu[0, 0]))
+    r = RefNavigator(params, init, t0_s=imu[0, 0])
+    for nav in (c, r):
+        with pytest.raises(ValueError, match=name):
+            nav.push_imu(imu[1, 0], imu[1, 1:4], imu[1, 4:7], **{name: value})
+    assert c.time_s == r.t_s == imu[0, 0]                  # nothing happened
+
+
 def test_valid_small_inputs_run():
     """The base of the bad cases is itself valid (so each bad case fails for its one defect)."""
     params, init, imu, gnss, mag = _small_inputs()
@@ -967,6 +1139,10 @@ def test_valid_small_inputs_run():
     r = ref_run_batch(params, init, imu, gnss, mag)
     assert c["innovations"].shape == r["innovations"].shape
     check("run[small].nav.vel_n", c["nav"][:, 4:7], r["nav"][:, 4:7], RUN_RTOL, key="run.small")
+    var = np.full((len(imu), 2), 1e-8)           # the base of the bad increment variances
+    c = core.run_batch(params, init, imu, gnss, mag, imu_increment_var=var)
+    r = ref_run_batch(params, init, imu, gnss, mag, imu_increment_var=var)
+    check("run[small, increment_var].std", c["std"], r["std"], RUN_RTOL, key="run.small")
 
 
 def test_measurement_queue_overflow_is_an_error_in_both_engines():
@@ -996,6 +1172,12 @@ def test_bad_inputs_never_crash_the_interpreter():
         for case_id, name, a, b, c in x.BAD_CASES * 3:
             try:
                 x.core.run_batch(params, init, a, b, c)
+            except ValueError:
+                continue
+            sys.exit(f"{{case_id}}: no ValueError")
+        for case_id, var, *_ in x.BAD_INCREMENT_VAR_CASES * 3:
+            try:
+                x.core.run_batch(params, init, imu, gnss, mag, imu_increment_var=var)
             except ValueError:
                 continue
             sys.exit(f"{{case_id}}: no ValueError")

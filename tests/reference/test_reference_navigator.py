@@ -325,3 +325,122 @@ def test_input_errors():
         nav.push_gnss(T0 + 1.0 + i, *fix[1:4], fix[4:7], fix[7:10], fix[10:13])
     with pytest.raises(RuntimeError):
         nav.push_mag(T0 + 0.5, C_NB.T @ M_N, M_N)
+
+
+# ---- increment variance (§8) -----------------------------------------------------------------
+VAR_ATT, VAR_VEL = 1e-6, 1e-4          # rad^2, (m/s)^2
+SHORT_DT = 1e-3                        # one short IMU step: F dt is small (|F_vphi| dt ~ 1e-2)
+
+
+def _p_after_short_step(var_att, var_vel, fix_at=None):
+    """P after one IMU step of SHORT_DT from T0 along the truth, with a GNSS fix of 100 km sigma
+    (it changes P by ~1e-9 relative) queued at fix_at so that the step is split there."""
+    nav = Navigator(make_params(), make_init(), t0_s=T0)
+    if fix_at is not None:
+        fix = make_gnss([fix_at], with_velocity=False)[0]
+        nav.push_gnss(*fix[:4], fix[4:7], [1e5, 1e5, 1e5], fix[10:13])
+    nav.push_imu(T0 + SHORT_DT, OMEGA_IB_B * SHORT_DT, F_B * SHORT_DT, var_att=var_att,
+                 var_vel=var_vel)
+    if fix_at is not None:
+        assert nav.records.shape[0] == 1 and nav.records[0, 0] == fix_at
+    return nav.P
+
+
+@pytest.mark.parametrize("fix_at", [None, T0 + 0.37 * SHORT_DT, T0 + 0.5e-6,
+                                    T0 + SHORT_DT - 0.5e-6],
+                         ids=["one-step", "split", "fix-within-tol-of-t", "fix-within-tol-of-t_k"])
+def test_increment_variance_adds_var_to_the_attitude_and_velocity_diagonal(fix_at):
+    """§8: over one short step the increment variance adds var_att to each attitude and var_vel
+    to each velocity variance (the rest of Q goes through Phi: second order in F dt), however
+    the step is split by a measurement; the other states get it only through F dt."""
+    growth = _p_after_short_step(VAR_ATT, VAR_VEL, fix_at) - _p_after_short_step(0.0, 0.0, fix_at)
+    np.testing.assert_allclose(np.diag(growth)[em.ATT], VAR_ATT, rtol=1e-6)
+    np.testing.assert_allclose(np.diag(growth)[em.VEL], VAR_VEL, rtol=1e-6)
+    # position picks up the velocity variance over the step only through Phi: between
+    # var_vel dt^2 / 2 (one step, trapezoid) and var_vel dt^2
+    assert np.all((np.diag(growth)[em.POS] > 0.3 * VAR_VEL * SHORT_DT**2)
+                  & (np.diag(growth)[em.POS] < VAR_VEL * SHORT_DT**2))
+    assert np.all(np.abs(np.diag(growth)[9:]) < 1e-20)
+    assert np.allclose(growth, growth.T, rtol=0.0, atol=0.0)
+
+
+def test_increment_variance_split_equals_one_step():
+    """The whole interval adds var_att and var_vel however it is split (§8)."""
+    one = _p_after_short_step(VAR_ATT, VAR_VEL) - _p_after_short_step(0.0, 0.0)
+    t_m = T0 + 0.37 * SHORT_DT
+    split = _p_after_short_step(VAR_ATT, VAR_VEL, t_m) - _p_after_short_step(0.0, 0.0, t_m)
+    for block, var in ((em.ATT, VAR_ATT), (em.VEL, VAR_VEL)):
+        np.testing.assert_allclose(split[block, block], one[block, block], rtol=0.0,
+                                   atol=1e-6 * var)
+
+
+def test_increment_variance_of_a_skipped_sliver_adds_nothing():
+    """A step of at most tol is not propagated (§8): its variance is dropped with it."""
+    nav = Navigator(make_params(), make_init(), t0_s=T0)
+    nav.push_imu(T0 + 0.01, OMEGA_IB_B * 0.01, F_B * 0.01)
+    P = nav.P
+    nav.push_imu(T0 + 0.01 + 0.5e-6, OMEGA_IB_B * 0.5e-6, F_B * 0.5e-6, var_att=1.0, var_vel=1.0)
+    np.testing.assert_array_equal(nav.P, P)
+
+
+def test_batch_increment_variance():
+    """§8-9: row k goes to push_imu of sample k, row 0 is ignored, all zeros = None exactly."""
+    rng = np.random.default_rng(3)
+    imu = make_imu(3.0, rng, 0.02, 0.05)
+    gnss = make_gnss(gnss_times(3.0), rng, 1.0, 0.1)
+    mag = make_mag(imu[::10, 0] + 0.004, rng, 0.4e-6)
+    params, init = make_params(), make_init(dr_ned_m=(2.0, -1.0, 1.0))
+    var = np.column_stack([rng.exponential(1e-7, len(imu)), rng.exponential(1e-5, len(imu))])
+    var[rng.random(len(imu)) < 0.4] = 0.0
+    var[0] = [0.5, 3.0]                                   # ignored: nothing is pushed for row 0
+    out = run_batch(params, init, imu, gnss, mag, imu_increment_var=var)
+
+    nav = Navigator(params, init, t0_s=imu[0, 0])
+    rows, i_gnss, i_mag = [nav.nav_row()], 0, 0
+    for k in range(1, len(imu)):
+        t_k = imu[k, 0]
+        while i_gnss < len(gnss) and gnss[i_gnss, 0] <= t_k + params.time_tolerance_s:
+            nav.push_gnss(gnss[i_gnss, 0], *gnss[i_gnss, 1:4], gnss[i_gnss, 4:7],
+                          gnss[i_gnss, 7:10], gnss[i_gnss, 10:13])
+            i_gnss += 1
+        while i_mag < len(mag) and mag[i_mag, 0] <= t_k + params.time_tolerance_s:
+            nav.push_mag(mag[i_mag, 0], mag[i_mag, 1:4], mag[i_mag, 4:7])
+            i_mag += 1
+        nav.push_imu(t_k, imu[k, 1:4], imu[k, 4:7], *var[k])
+        rows.append(nav.nav_row())
+    np.testing.assert_array_equal(np.array(rows), out["nav"])
+    np.testing.assert_array_equal(np.sqrt(np.diag(nav.P)), out["std"][-1])
+    np.testing.assert_array_equal(nav.records, out["innovations"])
+
+    plain = run_batch(params, init, imu, gnss, mag)
+    zeros = run_batch(params, init, imu, gnss, mag, imu_increment_var=np.zeros((len(imu), 2)))
+    for key in plain:
+        np.testing.assert_array_equal(zeros[key], plain[key])
+    assert np.all(out["std"][-1, em.ATT] > plain["std"][-1, em.ATT])
+    assert np.all(out["std"][-1, em.VEL] > plain["std"][-1, em.VEL])
+
+
+def test_increment_variance_input_errors():
+    nav = Navigator(make_params(), make_init(), t0_s=T0)
+    for kwargs, name in (({"var_att": -1e-12}, "var_att"), ({"var_vel": np.nan}, "var_vel"),
+                         ({"var_att": np.inf}, "var_att"), ({"var_vel": -np.inf}, "var_vel")):
+        with pytest.raises(ValueError, match=name):
+            nav.push_imu(T0 + 0.01, np.zeros(3), np.zeros(3), **kwargs)
+    assert nav.t_s == T0                                  # rejected before anything changed
+    imu = make_imu(0.1)
+    args = (make_params(), make_init(), imu, np.zeros((0, 13)), np.zeros((0, 7)))
+    var = np.zeros((len(imu), 2))
+    for bad, match in ((np.zeros((len(imu) - 1, 2)), r"imu_increment_var: shape"),
+                       (np.zeros((len(imu), 3)), r"imu_increment_var: shape"),
+                       (np.zeros(len(imu)), r"imu_increment_var: shape"),
+                       (_with(var, (4, 1), -1e-9), r"imu_increment_var: row 4, column 1"),
+                       (_with(var, (7, 0), np.nan), r"imu_increment_var: row 7, column 0"),
+                       (_with(var, (0, 0), np.inf), r"imu_increment_var: row 0, column 0")):
+        with pytest.raises(ValueError, match=match):
+            run_batch(*args, imu_increment_var=bad)
+
+
+def _with(a, index, value):
+    a = a.copy()
+    a[index] = value
+    return a

@@ -80,8 +80,10 @@ class Navigator {
     num_records_ = 0;
     if (!std::isfinite(t_k) || !dtheta_raw_b.allFinite() || !dvel_raw_b.allFinite())
       throw std::invalid_argument("push_imu: expected finite time and increments");
-    if (!(var_att >= 0.0) || !(var_vel >= 0.0) || !std::isfinite(var_att) || !std::isfinite(var_vel))
-      throw std::invalid_argument("push_imu: expected finite, non-negative var_att and var_vel");
+    if (!(var_att >= 0.0) || !std::isfinite(var_att))
+      throw std::invalid_argument("push_imu: var_att: expected a finite variance >= 0");
+    if (!(var_vel >= 0.0) || !std::isfinite(var_vel))
+      throw std::invalid_argument("push_imu: var_vel: expected a finite variance >= 0");
     if (!(t_k > t_s_))
       throw std::invalid_argument("push_imu: time " + std::to_string(t_k) +
                                   " does not come after the state time " + std::to_string(t_s_));

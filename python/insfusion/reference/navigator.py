@@ -21,6 +21,11 @@ from .rotation import euler_from_dcm, quat_from_rotvec, quat_multiply, quat_norm
 
 PENDING_CAPACITY = 64  # §8
 
+# Input of the increment variance (§8) to the error state: [attitude (3), velocity (3)]
+_INCREMENT_INPUT = np.zeros((error_model.N_STATES, 6))
+_INCREMENT_INPUT[ATT, 0:3] = np.eye(3)
+_INCREMENT_INPUT[VEL, 3:6] = np.eye(3)
+
 
 @dataclass
 class _GnssFix:
@@ -134,13 +139,20 @@ class Navigator:
                                self.euler_rad))
 
     # ---- inputs ---------------------------------------------------------------------------
-    def push_imu(self, t_s: float, dtheta_raw_b: np.ndarray, dvel_raw_b: np.ndarray) -> None:
-        """Raw increments over (t, t_s] (§8)."""
+    def push_imu(self, t_s: float, dtheta_raw_b: np.ndarray, dvel_raw_b: np.ndarray,
+                 var_att: float = 0.0, var_vel: float = 0.0) -> None:
+        """Raw increments over (t, t_s] (§8); var_att (rad^2) and var_vel ((m/s)^2) are the
+        per-axis variances of an error in them that the noise model does not hold (§8)."""
         if not t_s > self._t_s:
             raise ValueError(f"IMU time {t_s} is not after the state time {self._t_s}")
+        for name, value in (("var_att", var_att), ("var_vel", var_vel)):
+            if not (np.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} = {value}: must be finite and >= 0")
         tol = self.params.time_tolerance_s
         dtheta_rest_b = np.asarray(dtheta_raw_b, dtype=float).copy()
         dvel_rest_b = np.asarray(dvel_raw_b, dtype=float).copy()
+        # the increment variance is split like the increments (§8)
+        var_att_rest, var_vel_rest = float(var_att), float(var_vel)
         while True:
             due = [p for p in self._pending if p.t_s <= t_s + tol]
             if not due:
@@ -150,18 +162,22 @@ class Navigator:
             if first.t_s - self._t_s > tol and t_s - first.t_s > tol:
                 # split the step at the measurement time
                 lam = (first.t_s - self._t_s) / (t_s - self._t_s)
-                self._step(first.t_s, lam * dtheta_rest_b, lam * dvel_rest_b)
+                self._step(first.t_s, lam * dtheta_rest_b, lam * dvel_rest_b,
+                           lam * var_att_rest, lam * var_vel_rest)
                 dtheta_rest_b *= 1.0 - lam
                 dvel_rest_b *= 1.0 - lam
+                var_att_rest *= 1.0 - lam
+                var_vel_rest *= 1.0 - lam
             elif t_s - first.t_s <= tol and t_s - self._t_s > tol:
                 # the measurement is at t_k to within tol: finish the step first, so that no
                 # sliver of the increments is dropped or counted twice (§8)
-                self._step(t_s, dtheta_rest_b, dvel_rest_b)
+                self._step(t_s, dtheta_rest_b, dvel_rest_b, var_att_rest, var_vel_rest)
                 dtheta_rest_b = np.zeros(3)
                 dvel_rest_b = np.zeros(3)
+                var_att_rest = var_vel_rest = 0.0
             self._apply(first.t_s, first.measurement)
         if t_s - self._t_s > tol:
-            self._step(t_s, dtheta_rest_b, dvel_rest_b)
+            self._step(t_s, dtheta_rest_b, dvel_rest_b, var_att_rest, var_vel_rest)
         self._t_s = t_s  # the state is at t_k even when a step shorter than tol was skipped (§8)
 
     def push_gnss(self, t_s: float, lat_rad: float, lon_rad: float, height_m: float,
@@ -195,8 +211,10 @@ class Navigator:
             self._pending.append(_Pending(t_s, self._push_count, measurement))
         self._push_count += 1
 
-    def _step(self, t_new_s: float, dtheta_raw_b: np.ndarray, dvel_raw_b: np.ndarray) -> None:
-        """Mechanize (§3) and propagate P (§4) from the state time to t_new_s."""
+    def _step(self, t_new_s: float, dtheta_raw_b: np.ndarray, dvel_raw_b: np.ndarray,
+              var_att: float, var_vel: float) -> None:
+        """Mechanize (§3) and propagate P (§4) from the state time to t_new_s; var_att, var_vel:
+        this step's share of the increment variance (§8)."""
         dt_s = t_new_s - self._t_s
         dtheta_b = dtheta_raw_b - self._bg_hat_rad_s * dt_s
         dvel_b = dvel_raw_b - self._ba_hat_m_s2 * dt_s
@@ -214,7 +232,12 @@ class Navigator:
                                       self.params.accel_markov_time_s)
         G = error_model.noise_input_matrix(C_nb)
         Phi = error_model.transition_matrix(F, dt_s, self.params.second_order_phi)
-        Qd = error_model.discrete_noise(Phi, G, self._Qc, dt_s)
+        # The increment variance is added to Q = G Qc G^T dt before the discretization (§8): as
+        # a white input of density var / dt over the step, Qd = (Phi Q Phi^T + Q) / 2 being
+        # linear in Q
+        Qc_increment = np.diag(np.r_[np.full(3, var_att), np.full(3, var_vel)]) / dt_s
+        Qd = (error_model.discrete_noise(Phi, G, self._Qc, dt_s)
+              + error_model.discrete_noise(Phi, _INCREMENT_INPUT, Qc_increment, dt_s))
         self._P = error_model.propagate_covariance(self._P, Phi, Qd)
         self._t_s = t_new_s
 
@@ -283,14 +306,16 @@ class Navigator:
 
 
 def run_batch(params: FilterParams, init: InitialState, imu: np.ndarray, gnss: np.ndarray,
-              mag: np.ndarray) -> dict:
+              mag: np.ndarray, imu_increment_var: np.ndarray | None = None) -> dict:
     """Run whole arrays (§8, §9): imu (N, 7), gnss (M, 13), mag (K, 7); gnss or mag may have
-    0 rows. Returns nav (N, 10), std (N, 15), cov_blocks (N, 3, 3, 3: position, velocity,
-    attitude), bias (N, 6: bg_hat, ba_hat) and innovations (R, 10)."""
+    0 rows; imu_increment_var (N, 2) [var_att (rad^2), var_vel ((m/s)^2)] or None (zeros).
+    Returns nav (N, 10), std (N, 15), cov_blocks (N, 3, 3, 3: position, velocity, attitude),
+    bias (N, 6: bg_hat, ba_hat) and innovations (R, 10)."""
     imu = np.asarray(imu, dtype=float).reshape(-1, 7)
     gnss = np.asarray(gnss, dtype=float).reshape(-1, 13)
     mag = np.asarray(mag, dtype=float).reshape(-1, 7)
     n = imu.shape[0]
+    increment_var = _increment_var(imu_increment_var, n)
     tol = params.time_tolerance_s
     nav = Navigator(params, init, t0_s=imu[0, 0])
 
@@ -324,11 +349,28 @@ def run_batch(params: FilterParams, init: InitialState, imu: np.ndarray, gnss: n
     for k in range(1, n):
         t_k = imu[k, 0]
         push_due(t_k + tol)
-        nav.push_imu(t_k, imu[k, 1:4], imu[k, 4:7])
+        nav.push_imu(t_k, imu[k, 1:4], imu[k, 4:7], *increment_var[k])
         store(k)
 
     return {"nav": out_nav, "std": out_std, "cov_blocks": out_cov, "bias": out_bias,
             "innovations": nav.records}
+
+
+def _increment_var(imu_increment_var: np.ndarray | None, n: int) -> np.ndarray:
+    """The batch driver's (N, 2) increment variances (§8, §9), zeros when absent; row 0 is
+    ignored by the driver but must be valid all the same."""
+    if imu_increment_var is None:
+        return np.zeros((n, 2))
+    var = np.asarray(imu_increment_var, dtype=float)
+    if var.shape != (n, 2):
+        raise ValueError(f"imu_increment_var: shape {var.shape}, expected ({n}, 2) (one row per "
+                         "IMU sample)")
+    bad = np.argwhere(~(np.isfinite(var) & (var >= 0.0)))
+    if bad.size:
+        row, col = (int(i) for i in bad[0])
+        raise ValueError(f"imu_increment_var: row {row}, column {col} is {var[row, col]!r}: "
+                         "must be finite and >= 0")
+    return var
 
 
 class _DueInArrayOrder:
