@@ -115,6 +115,10 @@ class FilterSpec:
     gnss_vel_nis_gate: float = _num(0.0, 0.0, doc="chi-square gate on the velocity NIS, 0 = off")
     mag_nis_gate: float = _num(30.0, 0.0, doc="chi-square gate on the magnetometer NIS (3 dof: "
                                             "p = 1.4e-6 for consistent data), 0 = off")
+    imu_gap_noise: bool = _flag(True, "an IMU interval longer than 1.5x the median (samples not logged) adds "
+                                "the variance of the motion it misses (increment_variance.py)")
+    imu_clip_noise: bool = _flag(True, "a sample flagged as clipped adds the variance of the increment it "
+                                 "may have lost (increment_variance.py)")
     second_order_phi: bool = _flag(False, "Phi = I + F dt + (F dt)^2/2")
     time_tolerance_s: float = _num(1e-6, 0.0, 1.0)
     std_position_m: float = _num(5.0, 0.0, lo_open=True, doc="initial 1-sigma when not given")

@@ -23,10 +23,13 @@ class DatasetError(ValueError):
 
 @dataclass
 class ImuData:
-    """Body-FRD angular rate and specific force; sample k is the mean over (t_{k-1}, t_k]."""
+    """Body-FRD angular rate and specific force; sample k is the mean over (t_{k-1}, t_k].
+    The optional clipping flags say, per sample and axis, that the sensor saturated."""
     t_s: np.ndarray            # (N,)
     gyro_rad_s: np.ndarray     # (N, 3)
     accel_m_s2: np.ndarray     # (N, 3)
+    gyro_clipped: np.ndarray | None = None    # (N, 3) bool
+    accel_clipped: np.ndarray | None = None   # (N, 3) bool
 
 
 @dataclass
@@ -115,6 +118,7 @@ class Dataset:
 
 IMU_FILE_COLUMNS = ["t_s", "gyro_x_rad_s", "gyro_y_rad_s", "gyro_z_rad_s",
                     "accel_x_m_s2", "accel_y_m_s2", "accel_z_m_s2"]
+IMU_CLIP_COLUMNS = ["gyro_clipped", "accel_clipped"]   # optional: bit 0 x, bit 1 y, bit 2 z saturated
 GNSS_POSITION_COLUMNS = ["t_s", "lat_deg", "lon_deg", "height_m"]
 GNSS_VELOCITY_COLUMNS = ["vel_n_m_s", "vel_e_m_s", "vel_d_m_s"]
 GNSS_STD_COLUMNS = ["std_n_m", "std_e_m", "std_d_m"]
@@ -307,11 +311,13 @@ def read_dataset(folder: str | Path) -> Dataset:
     if not folder.is_dir():
         raise DatasetError(f"{folder}: not a dataset folder (expected imu.csv and dataset.toml in it)")
     start, lever_b, initial = _read_meta(folder / "dataset.toml")
-    c = read_csv_columns(folder / "imu.csv", IMU_FILE_COLUMNS)
+    c = read_csv_columns(folder / "imu.csv", IMU_FILE_COLUMNS, IMU_CLIP_COLUMNS)
     check_times(folder / "imu.csv", c["t_s"])
+    gyro_clip, accel_clip = (_clip_flags(folder / "imu.csv", name, c.get(name)) for name in IMU_CLIP_COLUMNS)
     imu = ImuData(t_s=c["t_s"],
                   gyro_rad_s=np.column_stack([c[k] for k in IMU_FILE_COLUMNS[1:4]]),
-                  accel_m_s2=np.column_stack([c[k] for k in IMU_FILE_COLUMNS[4:7]]))
+                  accel_m_s2=np.column_stack([c[k] for k in IMU_FILE_COLUMNS[4:7]]),
+                  gyro_clipped=gyro_clip, accel_clipped=accel_clip)
     gnss = mag = truth = None
     if (folder / "gnss.csv").exists():
         path = folder / "gnss.csv"
@@ -339,12 +345,29 @@ def read_dataset(folder: str | Path) -> Dataset:
                    lever_arm_b_m=lever_b, initial=initial, source=str(folder))
 
 
+def _clip_flags(path: Path, column: str, bits: np.ndarray | None) -> np.ndarray | None:
+    """An imu.csv clipping column (bit 0 x, bit 1 y, bit 2 z; empty = 0) as (n, 3) bool."""
+    if bits is None:
+        return None
+    bits = np.nan_to_num(bits, nan=0.0)
+    bad = np.flatnonzero((bits != np.round(bits)) | (bits < 0) | (bits > 7))
+    if bad.size:
+        raise DatasetError(f"{path}: line {bad[0] + 2}, column {column}: expected an axis bitfield 0..7 "
+                           f"(1 x, 2 y, 4 z), got {bits[bad[0]]!r}")
+    return np.column_stack([(bits.astype(int) >> axis) & 1 for axis in range(3)]).astype(bool)
+
+
 def write_dataset(ds: Dataset, folder: str | Path) -> Path:
     """Write a dataset folder that `read_dataset` reads back to the same numbers."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    _write_csv(folder / "imu.csv", IMU_FILE_COLUMNS,
-               np.column_stack([ds.imu.t_s, ds.imu.gyro_rad_s, ds.imu.accel_m_s2]))
+    imu_columns = list(IMU_FILE_COLUMNS)
+    imu_parts = [ds.imu.t_s, ds.imu.gyro_rad_s, ds.imu.accel_m_s2]
+    for name, flags in zip(IMU_CLIP_COLUMNS, (ds.imu.gyro_clipped, ds.imu.accel_clipped)):
+        if flags is not None:
+            imu_columns.append(name)
+            imu_parts.append(np.asarray(flags, bool) @ np.array([1, 2, 4]))
+    _write_csv(folder / "imu.csv", imu_columns, np.column_stack(imu_parts))
     if ds.gnss is not None:
         g = ds.gnss
         columns = list(GNSS_POSITION_COLUMNS)

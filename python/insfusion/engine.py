@@ -14,6 +14,7 @@ import numpy as np
 from .alignment import static_alignment
 from .config import Config
 from .dataset import Dataset, DatasetError
+from .increment_variance import increment_variance
 from .params import KIND_MAG, STATUS_GATED, STATUS_STALE, STATUS_USED, FilterParams, InitialState
 from .reference.rotation import dcm_from_euler, quat_from_dcm
 from .solution import Solution
@@ -30,6 +31,7 @@ class EngineInputs:
     gnss: np.ndarray    # (M, 13)
     mag: np.ndarray     # (K, 7)
     notes: list[str] = field(default_factory=list)
+    imu_increment_var: np.ndarray | None = None   # (N, 2), None: zeros
 
 
 def _check_array(source: str, name: str, a: np.ndarray, shape_tail: tuple[int, ...]) -> None:
@@ -55,6 +57,10 @@ def check_dataset(ds: Dataset) -> None:
         bad = np.flatnonzero(~np.isfinite(np.asarray(a, dtype=float)).reshape(n, -1).all(axis=1))
         if bad.size:
             raise DatasetError(f"{src}: {name}: sample {bad[0]} is not finite")
+    for name, flags in (("imu.gyro_clipped", imu.gyro_clipped), ("imu.accel_clipped", imu.accel_clipped)):
+        if flags is not None and (np.shape(flags) != (n, 3) or np.asarray(flags).dtype != bool):
+            raise DatasetError(f"{src}: {name}: expected a bool array of shape ({n}, 3) or None, got "
+                               f"{np.asarray(flags).dtype} {np.shape(flags)}")
     steps = np.diff(imu.t_s)
     if np.any(steps <= 0):
         i = int(np.flatnonzero(steps <= 0)[0]) + 1
@@ -268,17 +274,21 @@ def prepare(ds: Dataset, config: Config) -> EngineInputs:
         notes.append(f"IMU data at {rate_hz:.1f} Hz but [imu] rate_hz = {config.imu.rate_hz:g}: the white-noise "
                      f"sigmas are per sample at {config.imu.rate_hz:g} Hz (density sigma^2 / rate_hz); set rate_hz "
                      "to the rate at which they were specified")
+    extra = increment_variance(imu, config)
+    if extra.note():
+        notes.append(extra.note())
     return EngineInputs(params=params, init=init, imu=inc, gnss=gnss_array(ds, config), mag=mag_array(ds, config),
-                        notes=notes)
+                        notes=notes, imu_increment_var=extra.var if np.any(extra.var) else None)
 
 
 def run_engine(inputs: EngineInputs, engine: str = "cpp") -> dict:
     if engine == "cpp":
         from . import _core
-        return _core.run_batch(inputs.params, inputs.init, inputs.imu, inputs.gnss, inputs.mag)
+        return _core.run_batch(inputs.params, inputs.init, inputs.imu, inputs.gnss, inputs.mag,
+                               inputs.imu_increment_var)
     if engine == "reference":
         from .reference.navigator import run_batch
-        return run_batch(inputs.params, inputs.init, inputs.imu, inputs.gnss, inputs.mag)
+        return run_batch(inputs.params, inputs.init, inputs.imu, inputs.gnss, inputs.mag, inputs.imu_increment_var)
     raise ValueError(f"unknown engine '{engine}'; expected one of {', '.join(ENGINES)}")
 
 

@@ -43,11 +43,15 @@ class Navigator:
         self._field_t_s = -math.inf
         self._field_n_T = np.zeros(3)
 
-    def push_imu(self, t_s: float, gyro_rad_s, accel_m_s2) -> None:
+    def push_imu(self, t_s: float, gyro_rad_s, accel_m_s2, var_att_rad2: float = 0.0,
+                 var_vel_m2_s2: float = 0.0) -> None:
+        """Mean rates over (previous t, t_s]; the optional variances per axis are what this interval's
+        increments may be off by beyond the noise model (docs/algorithm.md §8, e.g. a clipped sample)."""
         dt_s = t_s - self._core.time_s
         if not dt_s > 0:
             raise ValueError(f"push_imu: t_s = {t_s} does not come after the navigator's time {self._core.time_s}")
-        self._core.push_imu(t_s, np.asarray(gyro_rad_s, float) * dt_s, np.asarray(accel_m_s2, float) * dt_s)
+        self._core.push_imu(t_s, np.asarray(gyro_rad_s, float) * dt_s, np.asarray(accel_m_s2, float) * dt_s,
+                            var_att_rad2, var_vel_m2_s2)
 
     def push_gnss(self, t_s: float, lat_rad: float, lon_rad: float, height_m: float, vel_ned_m_s=None,
                   std_ned_m=None, std_vel_m_s: float | None = None) -> None:

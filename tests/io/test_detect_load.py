@@ -35,6 +35,22 @@ def test_dataset_folder_round_trip_and_describe(tmp_path):
         load(tmp_path / "ds", mounting_rpy_deg=(0, 0, 0))
 
 
+def test_clipping_flags_round_trip_and_bad_bits_are_named(tmp_path):
+    ds = small_dataset()
+    clipped = np.zeros((ds.imu.t_s.size, 3), bool)
+    clipped[[7, 9], [2, 0]] = True
+    ds.imu.accel_clipped = clipped
+    write_dataset(ds, tmp_path / "ds")
+    back = load(tmp_path / "ds")
+    assert np.array_equal(back.imu.accel_clipped, clipped) and back.imu.gyro_clipped is None
+    assert "accelerometer clipped in 2 sample(s) (x, y, z: 1, 0, 1)" in describe(back)
+    lines = (tmp_path / "ds" / "imu.csv").read_text().splitlines()
+    lines[4] = lines[4].rsplit(",", 1)[0] + ",9"
+    (tmp_path / "ds" / "imu.csv").write_text("\n".join(lines) + "\n")
+    with pytest.raises(DatasetError, match=r"imu.csv: line 5, column accel_clipped: expected an axis bitfield"):
+        load(tmp_path / "ds")
+
+
 def test_unknown_inputs(tmp_path):
     with pytest.raises(DatasetError, match="no such file"):
         load(tmp_path / "missing.ulg")

@@ -140,12 +140,25 @@ def test_fmuv5_alignment_on_final_rest_matches_px4(fmu):
     assert np.all(np.abs(rp - ref) < 1.0), (rp, ref)
 
 
-def test_fmuv5_run_follows_px4_and_gnss(fmu):
+def test_fmuv5_run_follows_px4_and_gnss(fmu, capsys):
+    """The shaking (1.2-7.6 s, to 14 rad/s) falls where the logger dropped 0.41 s of IMU samples
+    and two samples clip: the filter is told what that costs (increment_variance.py), so the few
+    GNSS velocities of the rest pull roll and pitch back to within 1 deg of PX4's (which ran on all
+    the samples)."""
     sol = insfusion.run(fmu, _config())
     d, t = _rp_diff_deg(sol, fmu.orientation)
     rest = t >= 7.6
-    assert np.max(np.abs(d[rest])) < 2.0, np.max(np.abs(d[rest]), axis=0)
+    with capsys.disabled():
+        print(f"\nFMU-v5: roll/pitch minus PX4's at the final rest: max |d| "
+              f"{np.max(np.abs(d[rest]), axis=0).round(2)} deg, filter 1-sigma "
+              f"{np.degrees(sol.std_euler_rad[-1, :2]).round(2)} deg")
+    assert np.max(np.abs(d[rest])) < 1.0, np.max(np.abs(d[rest]), axis=0)
     assert np.max(np.abs(d)) < 5.0            # through the shaking
+    assert "interval(s) with unlogged samples" in "\n".join(sol.notes)
+    # PX4's clipping bitfield, read per axis: sample at 2.298 s on y, at 2.325 s on z
+    clipped = np.flatnonzero(fmu.imu.accel_clipped.any(axis=1))
+    assert np.allclose(fmu.imu.t_s[clipped], [2.298, 2.325], atol=2e-3)
+    assert fmu.imu.accel_clipped[clipped].tolist() == [[False, True, False], [False, False, True]]
     far, radius = _inside_gnss_scatter(sol, fmu.gnss)
     assert far < radius
     inn = sol.innovations

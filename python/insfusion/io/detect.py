@@ -227,6 +227,10 @@ def describe(ds: Dataset) -> str:
         w0 = imu.gyro_rad_s[:n].mean(axis=0)
         lines.append(f"     first {n} samples: mean specific force {fmt_vec(f0, 3)} m/s^2 "
                      f"(|f| {np.linalg.norm(f0):.3f}), mean rate {fmt_vec(np.degrees(w0), 3)} deg/s")
+        for sensor, flags in (("gyro", imu.gyro_clipped), ("accelerometer", imu.accel_clipped)):
+            if flags is not None and np.any(flags):
+                lines.append(f"     {sensor} clipped in {int(np.any(flags, axis=1).sum())} sample(s) "
+                             f"(x, y, z: {', '.join(str(int(n)) for n in np.sum(flags, axis=0))})")
     else:
         lines.append("IMU: none")
     if ds.gnss is not None and ds.gnss.t_s.size:

@@ -111,12 +111,23 @@ def _read_sensor_combined(path, d, notes):
                          f"own gyro_integral_dt: about {missing / nominal:.0f} samples "
                          f"({missing:.3f} s) were not logged; the rate of the next sample stands "
                          f"for the whole interval")
-    if "accelerometer_clipping" in d:
-        clip = np.asarray(d["accelerometer_clipping"]) != 0
-        if clip.any():
-            notes.append(f"px4: {int(clip.sum())} sensor_combined samples flag accelerometer "
-                         f"clipping (kept; their specific force is saturated)")
-    return t_us[keep], gyro[keep], accel[keep], "sensor_combined"
+    gyro_clip = _clip_axes(d, "gyro_clipping", "sensor_combined", "gyro", notes)
+    accel_clip = _clip_axes(d, "accelerometer_clipping", "sensor_combined", "accelerometer", notes)
+    return (t_us[keep], gyro[keep], accel[keep], None if gyro_clip is None else gyro_clip[keep],
+            None if accel_clip is None else accel_clip[keep], "sensor_combined")
+
+
+def _clip_axes(d, field, topic, sensor, notes):
+    """PX4's clipping bitfield (bit 0 x, bit 1 y, bit 2 z: any raw sample in the interval at the
+    range limit) as (n, 3) bool, or None when the topic does not log it."""
+    if field not in d:
+        return None
+    bits = np.asarray(d[field]).astype(np.int64)
+    clipped = np.column_stack([(bits >> axis) & 1 for axis in range(3)]).astype(bool)
+    if clipped.any():
+        notes.append(f"px4: {int(clipped.any(axis=1).sum())} {topic} samples flag {sensor} clipping (kept; "
+                     "the increment they may have lost is added to the process noise)")
+    return clipped
 
 
 def _read_vehicle_imu(path, d, notes):
@@ -131,14 +142,12 @@ def _read_vehicle_imu(path, d, notes):
                      f"integration interval")
     gyro = _vec(d, "delta_angle") / np.where(keep, dang_dt, 1.0)[:, None]
     accel = _vec(d, "delta_velocity") / np.where(keep, dvel_dt, 1.0)[:, None]
-    if "delta_velocity_clipping" in d:
-        clip = np.asarray(d["delta_velocity_clipping"]) != 0
-        if clip.any():
-            notes.append(f"px4: {int(clip.sum())} vehicle_imu samples flag accelerometer "
-                         f"clipping (kept)")
+    gyro_clip = _clip_axes(d, "delta_angle_clipping", "vehicle_imu", "gyro", notes)
+    accel_clip = _clip_axes(d, "delta_velocity_clipping", "vehicle_imu", "accelerometer", notes)
     notes.append("px4: IMU from vehicle_imu delta_angle / delta_angle_dt and delta_velocity / "
                  "delta_velocity_dt (mean rates over each interval, stamped at timestamp_sample)")
-    return t_us[keep], gyro[keep], accel[keep], "vehicle_imu"
+    return (t_us[keep], gyro[keep], accel[keep], None if gyro_clip is None else gyro_clip[keep],
+            None if accel_clip is None else accel_clip[keep], "vehicle_imu")
 
 
 def _pick_instance(topics, name, device_id=None):
@@ -209,10 +218,10 @@ def read_px4(path: str | Path, *, imu_topic: str = "auto", gps_topic: str = "aut
         if (vi if use_vi else sc) is None:
             raise DatasetError(f"{path}: topic {imu_topic} is not in the log")
     if use_vi:
-        t_us, gyro, accel, imu_name = _read_vehicle_imu(path, vi, notes)
+        t_us, gyro, accel, gyro_clip, accel_clip, imu_name = _read_vehicle_imu(path, vi, notes)
         imu_name = f"vehicle_imu instance {vi_inst}"
     else:
-        t_us, gyro, accel, imu_name = _read_sensor_combined(path, sc, notes)
+        t_us, gyro, accel, gyro_clip, accel_clip, imu_name = _read_sensor_combined(path, sc, notes)
     if t_us.size < 2:
         raise DatasetError(f"{path}: topic {imu_name}: {t_us.size} sample(s); expected an IMU stream")
     order = np.argsort(t_us, kind="stable")
@@ -228,7 +237,9 @@ def read_px4(path: str | Path, *, imu_topic: str = "auto", gps_topic: str = "aut
     def rel(t):
         return (np.asarray(t, dtype=np.int64) - t0_us) * 1e-6
 
-    imu = ImuData(t_s=rel(t_us), gyro_rad_s=gyro, accel_m_s2=accel)
+    imu = ImuData(t_s=rel(t_us), gyro_rad_s=gyro, accel_m_s2=accel,
+                  gyro_clipped=None if gyro_clip is None else gyro_clip[order],
+                  accel_clipped=None if accel_clip is None else accel_clip[order])
     notes.append("px4: " + rate_line(f"IMU ({imu_name})", imu.t_s))
 
     # --- GNSS ---
