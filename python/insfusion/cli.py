@@ -38,6 +38,9 @@ def cmd_run(args) -> int:
     from .engine import run
     from .io import describe, load
     config = _config_from_args(args)
+    if args.noise_from_data:
+        import dataclasses
+        config = config.replace(imu=dataclasses.replace(config.imu, white_noise_from_data=True))
     options = {}
     if args.mounting_rpy_deg is not None:
         options["mounting_rpy_deg"] = tuple(args.mounting_rpy_deg)
@@ -87,6 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--roll-pitch-from-log", action="store_true",
                    help="seed the initial roll and pitch from the orientation the log carries (ROS "
                         "sensor_msgs/Imu), not from the accelerometer; the summary says so")
+    p.add_argument("--noise-from-data", action="store_true",
+                   help="run with the larger of the configured and the measured IMU white noise ([imu] "
+                        "white_noise_from_data; the summary always gives both)")
     p.add_argument("--report", default=None, metavar="DIR",
                    help="also write report.md with figures (track, attitude and biases with 3 sigma, innovations)")
     p.set_defaults(func=cmd_run)

@@ -57,6 +57,8 @@ class ImuSpec:
     gyro_markov_sigma_deg_s: float = _num(0.0, 0.0)
     gyro_markov_time_s: float = _num(3600.0, 0.0, lo_open=True)
     gyro_white_deg_s: float = _num(0.0, 0.0, doc="white noise, 1-sigma per sample at rate_hz")
+    white_noise_from_data: bool = _flag(False, "filter only: run with the larger of the configured and the "
+                                        "measured white noise, at the data's rate (imu_noise.py)")
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ import numpy as np
 from .alignment import static_alignment
 from .config import Config
 from .dataset import Dataset, DatasetError
+from .imu_noise import with_measured_noise
 from .increment_variance import increment_variance
 from .params import KIND_MAG, STATUS_GATED, STATUS_STALE, STATUS_USED, FilterParams, InitialState
 from .reference.rotation import dcm_from_euler, quat_from_dcm
@@ -264,11 +265,12 @@ def _initial_velocity(ds: Dataset, config: Config, align, k: int) -> tuple[np.nd
 def prepare(ds: Dataset, config: Config) -> EngineInputs:
     check_dataset(ds)
     imu = ds.imu
+    config, noise_notes = with_measured_noise(config, imu)
     inc = np.ascontiguousarray(np.column_stack([imu.t_s, rates_to_increments(imu.t_s, imu.gyro_rad_s),
                                                 rates_to_increments(imu.t_s, imu.accel_m_s2)]))
     init, how = initial_state(ds, config)
     params = config.filter_params(ds.lever_arm_b_m)
-    notes = [how]
+    notes = [how] + noise_notes
     rate_hz = 1.0 / float(np.median(np.diff(imu.t_s)))
     if abs(rate_hz / config.imu.rate_hz - 1.0) > 0.1:
         notes.append(f"IMU data at {rate_hz:.1f} Hz but [imu] rate_hz = {config.imu.rate_hz:g}: the white-noise "

@@ -45,3 +45,15 @@ def test_evaluate_rejects_unmatched_times(tmp_path, capsys):
     truth.write_text("\n".join(lines[:1] + lines[1::2]) + "\n")      # drop every other epoch
     assert main(["evaluate", str(tmp_path / "sol"), "--truth", str(truth)]) == 2
     assert "no truth epoch" in capsys.readouterr().err
+
+
+def test_run_noise_from_data_says_which_noise_it_used(tmp_path):
+    assert main(["simulate", "--mode", "urban", "--seed", "2", "--duration", "30", "--preset", "consumer",
+                 "--out", str(tmp_path / "ds")]) == 0
+    assert main(["run", str(tmp_path / "ds"), "--out", str(tmp_path / "quiet"), "--preset", "tactical"]) == 0
+    summary = (tmp_path / "quiet" / "summary.txt").read_text()
+    assert "IMU white noise measured on the data" in summary and "WARNING" in summary
+    assert main(["run", str(tmp_path / "ds"), "--out", str(tmp_path / "data"), "--preset", "tactical",
+                 "--noise-from-data"]) == 0
+    summary = (tmp_path / "data" / "summary.txt").read_text()
+    assert "IMU white noise used" in summary and "WARNING" not in summary

@@ -185,12 +185,12 @@ def test_husky_heading_from_gnss_track(husky):
 
 
 def _husky_config():
-    """The consumer preset with the Husky IMU's own noise, as measured on the log's quiet stretches
-    (about 1.2 deg/s and 0.3 m/s^2 per sample at 30 Hz, far above a datasheet consumer IMU), and its
-    fixes taken as white (a 2.5 Hz track, not a long-correlated standalone receiver)."""
+    """The consumer preset with the white noise measured on the log itself ([imu]
+    white_noise_from_data: about 1.1 deg/s and 0.5 m/s^2 per sample at 30 Hz, far above a datasheet
+    consumer IMU), and its fixes taken as white (a 2.5 Hz track, not a long-correlated standalone
+    receiver)."""
     c = _config()
-    return c.replace(imu=dataclasses.replace(c.imu, rate_hz=30.0, gyro_white_deg_s=1.2, accel_white_m_s2=0.3,
-                                             gyro_markov_sigma_deg_s=0.05, accel_markov_sigma_m_s2=0.1),
+    return c.replace(imu=dataclasses.replace(c.imu, white_noise_from_data=True),
                      gnss=dataclasses.replace(c.gnss, correlated_fraction=0.0))
 
 
@@ -212,7 +212,8 @@ def test_husky_run(husky, capsys):
 
 # --- insfusion run on each log ------------------------------------------------------------------
 
-@pytest.mark.parametrize("name,extra", [(CUBE, []), (FMU, []), (HUSKY, ["--mounting-rpy-deg", "90", "0", "-90"])])
+@pytest.mark.parametrize("name,extra", [(CUBE, []), (FMU, []),
+                                        (HUSKY, ["--mounting-rpy-deg", "90", "0", "-90", "--noise-from-data"])])
 def test_cli_run_writes_solution_and_summary(tmp_path, name, extra):
     _need(name)
     pytest.importorskip("pyulog" if name.suffix == ".ulg" else "rosbags")
@@ -228,5 +229,9 @@ def test_cli_run_writes_solution_and_summary(tmp_path, name, extra):
     summary = (out / "summary.txt").read_text()
     assert "IMU:" in summary and "Hz" in summary and "alignment:" in summary
     assert "GNSS position:" in summary
+    assert "IMU white noise measured on the data" in summary
+    if name == HUSKY:
+        # the consumer preset's IMU is ~15x quieter than this one: the measured noise is used
+        assert "IMU white noise used" in summary and "WARNING" not in summary
     if name == CUBE:
         assert "magnitude gate" in summary and "NOT USABLE" in summary

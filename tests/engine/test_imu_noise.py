@@ -1,0 +1,81 @@
+"""The IMU white noise measured on the data (imu_noise.py): it recovers the simulator's white
+noise in motion, and running with it keeps the filter honest when the configured sensor is far
+quieter than the data."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+import insfusion
+from insfusion.evaluation.consistency import nees, nees_bounds
+from insfusion.evaluation.errors import nav_errors
+from insfusion.imu_noise import measure_white_noise, white_noise_per_axis, with_measured_noise
+
+
+def _noisy(config, factor):
+    imu = config.imu
+    return config.replace(imu=dataclasses.replace(imu, gyro_white_deg_s=imu.gyro_white_deg_s * factor,
+                                                  accel_white_m_s2=imu.accel_white_m_s2 * factor))
+
+
+def _from_data(config, on=True):
+    return config.replace(imu=dataclasses.replace(config.imu, white_noise_from_data=on))
+
+
+@pytest.mark.parametrize("mode", ["urban", "winding"])
+def test_measured_white_noise_is_the_simulated_one(mode):
+    config = insfusion.Config.preset("consumer")
+    ds = insfusion.simulate(config, mode=mode, seed=5, duration_s=300.0)
+    m = measure_white_noise(ds.imu)
+    # 30 000 samples: the MAD estimate's own spread is ~0.5 %; the driving adds far less
+    assert m.rate_hz == pytest.approx(config.imu.rate_hz)
+    assert math.degrees(m.gyro_white_rad_s) == pytest.approx(config.imu.gyro_white_deg_s, rel=0.03)
+    assert m.accel_white_m_s2 == pytest.approx(config.imu.accel_white_m_s2, rel=0.03)
+
+
+def test_a_shock_shorter_than_half_the_log_does_not_move_the_estimate():
+    rng = np.random.default_rng(2)
+    x = 0.01 * rng.standard_normal((4000, 3))
+    shocked = x.copy()
+    shocked[1000:1600] += 5.0 * rng.standard_normal((600, 3))      # 15 % of the log shaken hard
+    assert np.all(white_noise_per_axis(x) == pytest.approx(0.01, rel=0.05))
+    assert np.all(white_noise_per_axis(shocked) < 1.3 * white_noise_per_axis(x))
+
+
+def test_the_summary_warns_and_the_flag_takes_the_larger_noise():
+    quiet = insfusion.Config.preset("tactical")
+    ds = insfusion.simulate(_noisy(insfusion.Config.preset("consumer"), 3.0), mode="urban", seed=1, duration_s=60.0)
+    same, notes = with_measured_noise(quiet, ds.imu)
+    assert same is quiet and "WARNING: the gyro and accelerometer data are more than 2x noisier" in notes[1]
+    used, notes = with_measured_noise(_from_data(quiet), ds.imu)
+    assert used.imu.gyro_white_deg_s == pytest.approx(3 * 0.07, rel=0.05) and "IMU white noise used" in notes[1]
+    # a data set quieter than the configuration keeps the configuration's (larger) noise
+    loud = _from_data(_noisy(quiet, 1000.0))
+    kept, _ = with_measured_noise(loud, ds.imu)
+    assert kept.imu.gyro_white_deg_s == pytest.approx(loud.imu.gyro_white_deg_s)
+
+
+def _final_attitude_velocity_nees(data_config, filter_config, seed):
+    ds = insfusion.simulate(data_config, mode="winding", seed=seed, duration_s=240.0)
+    sol = insfusion.run(ds, filter_config)
+    q = nees(nav_errors(sol.trajectory, ds.truth), sol.cov_blocks)
+    late = sol.trajectory.t_s >= 120.0
+    return np.mean(q["velocity"][late]), np.mean(q["attitude"][late])
+
+
+def test_running_with_the_measured_noise_keeps_the_filter_honest():
+    """Data from an IMU 10x noisier than the consumer preset says: with the preset the filter is
+    over-confident; with the measured noise its NEES is consistent again."""
+    base = insfusion.Config.preset("consumer")
+    data = _noisy(base, 10.0)
+    runs = 8
+    told = np.mean([_final_attitude_velocity_nees(data, base, s) for s in range(runs)], axis=0)
+    measured = np.mean([_final_attitude_velocity_nees(data, _from_data(base), s) for s in range(runs)], axis=0)
+    lo, hi = nees_bounds(runs)
+    print(f"\nvelocity, attitude NEES (t >= 120 s, {runs} runs), IMU 10x noisier than configured: "
+          f"configured noise {told.round(2)}, measured noise {measured.round(2)} (95 % bounds {lo:.2f}-{hi:.2f})")
+    assert np.all(told > hi) and told[1] > 5 * hi
+    assert np.all((measured > lo) & (measured < hi))
