@@ -154,6 +154,10 @@ def test_fmuv5_run_follows_px4_and_gnss(fmu, capsys):
               f"{np.degrees(sol.std_euler_rad[-1, :2]).round(2)} deg")
     assert np.max(np.abs(d[rest])) < 1.0, np.max(np.abs(d[rest]), axis=0)
     assert np.max(np.abs(d)) < 5.0            # through the shaking
+    # and the filter knows it: our 1-sigma alone covers the difference to PX4 (whose own error
+    # adds to it) within 3.5 sigma from the first PX4 attitude on (12 sigma without the gap noise)
+    sigma = np.degrees(sol.std_euler_rad[np.searchsorted(sol.trajectory.t_s, t), :2])
+    assert np.max(np.abs(d) / sigma) < 3.5, np.max(np.abs(d) / sigma, axis=0)
     assert "interval(s) with unlogged samples" in "\n".join(sol.notes)
     # PX4's clipping bitfield, read per axis: sample at 2.298 s on y, at 2.325 s on z
     clipped = np.flatnonzero(fmu.imu.accel_clipped.any(axis=1))
