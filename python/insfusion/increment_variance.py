@@ -23,6 +23,7 @@ class IncrementVariance:
     var: np.ndarray           # (N, 2) [attitude rad^2, velocity (m/s)^2] per axis, row 0 zero
     n_gaps: int
     missing_s: float
+    longest_gap_s: float
     n_clipped: int
     max_std_att_rad: float
     max_std_vel_m_s: float
@@ -32,7 +33,8 @@ class IncrementVariance:
             return None
         parts = []
         if self.n_gaps:
-            parts.append(f"{self.n_gaps} interval(s) with unlogged samples ({self.missing_s:.3f} s missing)")
+            parts.append(f"{self.n_gaps} interval(s) with unlogged samples ({self.missing_s:.3f} s missing, "
+                         f"the longest {self.longest_gap_s:.3f} s)")
         if self.n_clipped:
             parts.append(f"{self.n_clipped} clipped sample(s)")
         return (f"IMU: {' and '.join(parts)} add process noise for the motion the data do not hold: "
@@ -46,7 +48,8 @@ def unlogged_motion_std(t_s: np.ndarray, rate: np.ndarray) -> tuple[np.ndarray, 
     An interval k longer than GAP_FACTOR x the median interval dt misses T = (t_k - t_{k-1}) - dt
     of data, filled with sample k's rate. If the rate changed linearly from sample k-1 to k across
     the interval, the filled increment is off by |rate_k - rate_{k-1}| T / 2; that is taken as the
-    1-sigma on each axis (the norm of the change, so no axis is credited with less)."""
+    1-sigma on each axis (the norm of the change, so no axis is credited with less). A long gap in
+    which the rate comes back to where it was is beyond this model: the summary gives the longest."""
     steps = np.diff(t_s)
     nominal = float(np.median(steps))
     missing = np.zeros(t_s.size)
@@ -74,12 +77,12 @@ def increment_variance(imu: ImuData, config: Config) -> IncrementVariance:
     flt = config.filter
     n = imu.t_s.size
     std_att, std_vel = np.zeros(n), np.zeros(n)
-    n_gaps, missing_s, n_clipped = 0, 0.0, 0
+    n_gaps, missing_s, longest_gap_s, n_clipped = 0, 0.0, 0.0, 0
     if flt.imu_gap_noise and n > 2:
         gap_att, missing = unlogged_motion_std(imu.t_s, imu.gyro_rad_s)
         gap_vel, _ = unlogged_motion_std(imu.t_s, imu.accel_m_s2)
         std_att, std_vel = gap_att, gap_vel
-        n_gaps, missing_s = int(np.count_nonzero(missing)), float(missing.sum())
+        n_gaps, missing_s, longest_gap_s = int(np.count_nonzero(missing)), float(missing.sum()), float(missing.max())
     if flt.imu_clip_noise:
         clip_att = clipped_std(imu.t_s, imu.gyro_rad_s, imu.gyro_clipped)
         clip_vel = clipped_std(imu.t_s, imu.accel_m_s2, imu.accel_clipped)
@@ -88,6 +91,7 @@ def increment_variance(imu: ImuData, config: Config) -> IncrementVariance:
         flags = [np.any(c, axis=1) for c in (imu.gyro_clipped, imu.accel_clipped) if c is not None]
         n_clipped = int(np.count_nonzero(np.logical_or.reduce(flags))) if flags else 0
     var = np.ascontiguousarray(np.column_stack([std_att ** 2, std_vel ** 2]))
-    return IncrementVariance(var=var, n_gaps=n_gaps, missing_s=missing_s, n_clipped=n_clipped,
+    return IncrementVariance(var=var, n_gaps=n_gaps, missing_s=missing_s, longest_gap_s=longest_gap_s,
+                             n_clipped=n_clipped,
                              max_std_att_rad=float(std_att.max(initial=0.0)),
                              max_std_vel_m_s=float(std_vel.max(initial=0.0)))
