@@ -66,11 +66,16 @@ def test_an_initial_error_is_corrected_and_covered_by_its_sigma():
     assert np.all(np.degrees(yaw[:200]) < 3.0 * np.degrees(solution.std_euler_rad[:200, 2]))
 
 
-def test_streaming_navigator_equals_the_batch_run():
+@pytest.mark.parametrize("with_var", [False, True], ids=["plain", "increment-variance"])
+def test_streaming_navigator_equals_the_batch_run(with_var):
     config = insfusion.Config.preset("paper")
     ds = insfusion.simulate(config, mode="urban", seed=5, duration_s=60.0)
     ds.initial = _true_start(ds, 3.0, 0.3, np.radians(1.0), np.radians(3.0))
     inputs = prepare(ds, config)
+    var = np.zeros((ds.imu.t_s.size, 2))
+    if with_var:   # as if samples were dropped or clipped here and there
+        var[::7] = np.random.default_rng(3).uniform(0.0, [1e-8, 1e-5], (var[::7].shape[0], 2))
+        inputs.imu_increment_var = var
     batch = run_engine(inputs, "cpp")
     init = ds.initial
     nav = insfusion.Navigator(config, t0_s=ds.imu.t_s[0], lat_rad=init.lat_rad, lon_rad=init.lon_rad,
@@ -92,7 +97,7 @@ def test_streaming_navigator_equals_the_batch_run():
             records += len(nav.last_innovations())
             im += 1
         if k > 0:
-            nav.push_imu(t, ds.imu.gyro_rad_s[k], ds.imu.accel_m_s2[k])
+            nav.push_imu(t, ds.imu.gyro_rad_s[k], ds.imu.accel_m_s2[k], *var[k])
             records += len(nav.last_innovations())
         last = k
     row = batch["nav"][last]
