@@ -32,6 +32,14 @@ class ImuData:
     accel_clipped: np.ndarray | None = None   # (N, 3) bool
 
 
+AXIS_BITS = np.array([1, 2, 4])   # clipping bitfields, as PX4 logs them: bit 0 x, bit 1 y, bit 2 z
+
+
+def clipped_axes(bits: np.ndarray) -> np.ndarray:
+    """(n,) integer axis bitfields as (n, 3) bool flags."""
+    return (np.asarray(bits, dtype=np.int64)[:, None] & AXIS_BITS) != 0
+
+
 @dataclass
 class GnssData:
     """GNSS fixes: antenna position, optional NED velocity and optional 1-sigma (NaN = absent)."""
@@ -354,7 +362,7 @@ def _clip_flags(path: Path, column: str, bits: np.ndarray | None) -> np.ndarray 
     if bad.size:
         raise DatasetError(f"{path}: line {bad[0] + 2}, column {column}: expected an axis bitfield 0..7 "
                            f"(1 x, 2 y, 4 z), got {bits[bad[0]]!r}")
-    return np.column_stack([(bits.astype(int) >> axis) & 1 for axis in range(3)]).astype(bool)
+    return clipped_axes(bits)
 
 
 def write_dataset(ds: Dataset, folder: str | Path) -> Path:
@@ -366,7 +374,7 @@ def write_dataset(ds: Dataset, folder: str | Path) -> Path:
     for name, flags in zip(IMU_CLIP_COLUMNS, (ds.imu.gyro_clipped, ds.imu.accel_clipped)):
         if flags is not None:
             imu_columns.append(name)
-            imu_parts.append(np.asarray(flags, bool) @ np.array([1, 2, 4]))
+            imu_parts.append(np.asarray(flags, bool) @ AXIS_BITS)
     _write_csv(folder / "imu.csv", imu_columns, np.column_stack(imu_parts))
     if ds.gnss is not None:
         g = ds.gnss

@@ -277,8 +277,9 @@ def prepare(ds: Dataset, config: Config) -> EngineInputs:
                      f"sigmas are per sample at {config.imu.rate_hz:g} Hz (density sigma^2 / rate_hz); set rate_hz "
                      "to the rate at which they were specified")
     extra = increment_variance(imu, config)
-    if extra.note():
-        notes.append(extra.note())
+    extra_note = extra.note()
+    if extra_note:
+        notes.append(extra_note)
     return EngineInputs(params=params, init=init, imu=inc, gnss=gnss_array(ds, config), mag=mag_array(ds, config),
                         notes=notes, imu_increment_var=extra.var if np.any(extra.var) else None)
 

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..dataset import AttitudeSeries, Dataset, GnssData, ImuData, MagData
+from ..dataset import AttitudeSeries, Dataset, GnssData, ImuData, MagData, clipped_axes
 from ._common import (UTC, DatasetError, apply_mounting, fmt_vec, mounting_matrix,
                       q_normalize, rate_line)
 
@@ -113,8 +113,13 @@ def _read_sensor_combined(path, d, notes):
                          f"for the whole interval")
     gyro_clip = _clip_axes(d, "gyro_clipping", "sensor_combined", "gyro", notes)
     accel_clip = _clip_axes(d, "accelerometer_clipping", "sensor_combined", "accelerometer", notes)
-    return (t_us[keep], gyro[keep], accel[keep], None if gyro_clip is None else gyro_clip[keep],
-            None if accel_clip is None else accel_clip[keep], "sensor_combined")
+    return (t_us[keep], gyro[keep], accel[keep], _rows(gyro_clip, keep), _rows(accel_clip, keep),
+            "sensor_combined")
+
+
+def _rows(flags, index):
+    """Optional per-sample flags taken at index (None stays None)."""
+    return None if flags is None else flags[index]
 
 
 def _clip_axes(d, field, topic, sensor, notes):
@@ -122,8 +127,7 @@ def _clip_axes(d, field, topic, sensor, notes):
     range limit) as (n, 3) bool, or None when the topic does not log it."""
     if field not in d:
         return None
-    bits = np.asarray(d[field]).astype(np.int64)
-    clipped = np.column_stack([(bits >> axis) & 1 for axis in range(3)]).astype(bool)
+    clipped = clipped_axes(d[field])
     if clipped.any():
         notes.append(f"px4: {int(clipped.any(axis=1).sum())} {topic} samples flag {sensor} clipping (kept; "
                      "the increment they may have lost is added to the process noise)")
@@ -146,8 +150,8 @@ def _read_vehicle_imu(path, d, notes):
     accel_clip = _clip_axes(d, "delta_velocity_clipping", "vehicle_imu", "accelerometer", notes)
     notes.append("px4: IMU from vehicle_imu delta_angle / delta_angle_dt and delta_velocity / "
                  "delta_velocity_dt (mean rates over each interval, stamped at timestamp_sample)")
-    return (t_us[keep], gyro[keep], accel[keep], None if gyro_clip is None else gyro_clip[keep],
-            None if accel_clip is None else accel_clip[keep], "vehicle_imu")
+    return (t_us[keep], gyro[keep], accel[keep], _rows(gyro_clip, keep), _rows(accel_clip, keep),
+            "vehicle_imu")
 
 
 def _pick_instance(topics, name, device_id=None):
@@ -238,8 +242,7 @@ def read_px4(path: str | Path, *, imu_topic: str = "auto", gps_topic: str = "aut
         return (np.asarray(t, dtype=np.int64) - t0_us) * 1e-6
 
     imu = ImuData(t_s=rel(t_us), gyro_rad_s=gyro, accel_m_s2=accel,
-                  gyro_clipped=None if gyro_clip is None else gyro_clip[order],
-                  accel_clipped=None if accel_clip is None else accel_clip[order])
+                  gyro_clipped=_rows(gyro_clip, order), accel_clipped=_rows(accel_clip, order))
     notes.append("px4: " + rate_line(f"IMU ({imu_name})", imu.t_s))
 
     # --- GNSS ---

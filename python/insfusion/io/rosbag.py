@@ -192,22 +192,15 @@ def read_rosbag(path: str | Path, *, imu_topic: str | None = None, fix_topic: st
     imu_topic_name = imu_c[0].topic
     if not imu_rows:
         raise DatasetError(f"{path}: topic {imu_topic_name}: no messages")
-    A = np.array(imu_rows, dtype=object)
-    t_ns = np.array([int(x) for x in A[:, 0]], dtype=np.int64)
-    bag_ns = np.array([int(x) for x in A[:, 1]], dtype=np.int64)
-    V = A[:, 2:].astype(float)
-    if np.all(t_ns == 0):
-        notes.append(f"ros: {imu_topic_name}: header stamps are all zero; using bag receive times")
-        t_ns = bag_ns
+    t_ns, bag_ns, V, from_header = _stamped_rows(imu_rows, f"ros: {imu_topic_name}", notes)
     if np.all(V[:, 13] == 1.0):
         raise DatasetError(f"{path}: topic {imu_topic_name}: angular_velocity_covariance[0] = -1 "
                            f"in every message: the IMU gives no angular rate")
     if np.all(V[:, 14] == 1.0):
         raise DatasetError(f"{path}: topic {imu_topic_name}: linear_acceleration_covariance[0] = "
                            f"-1 in every message: the IMU gives no specific force")
-    t_ns, V = _sorted_unique(t_ns, V, f"ros: {imu_topic_name}", notes)
-    lag = (bag_ns - np.array([int(x) for x in A[:, 0]], dtype=np.int64)) * 1e-9
-    if use_header_stamp and np.any(np.array([int(x) for x in A[:, 0]]) != 0):
+    if use_header_stamp and from_header:
+        lag = (bag_ns - t_ns) * 1e-9
         notes.append(f"ros: {imu_topic_name}: header stamps used; the bag recorded each message "
                      f"{np.median(lag) * 1e3:.3g} ms (median) after its stamp")
     t0_ns = int(t_ns[0]) // 1000 * 1000      # t_s = 0 on a whole microsecond, exact in datetime
@@ -282,12 +275,7 @@ def read_rosbag(path: str | Path, *, imu_topic: str | None = None, fix_topic: st
     # --- GNSS ---
     gnss = None
     if fix_rows:
-        F = np.array(fix_rows, dtype=object)
-        ft = np.array([int(x) for x in F[:, 0]], dtype=np.int64)
-        FV = F[:, 2:].astype(float)
-        if np.all(ft == 0):
-            ft = np.array([int(x) for x in F[:, 1]], dtype=np.int64)
-        ft, FV = _sorted_unique(ft, FV, f"ros: {fix_c[0].topic}", notes)
+        ft, _, FV, _ = _stamped_rows(fix_rows, f"ros: {fix_c[0].topic}", notes)
         status, ctype = FV[:, 3], FV[:, 4]
         keep = (status >= 0) & np.isfinite(FV[:, 0]) & np.isfinite(FV[:, 1]) & np.isfinite(FV[:, 2])
         if (~keep).any():
@@ -319,12 +307,7 @@ def read_rosbag(path: str | Path, *, imu_topic: str | None = None, fix_topic: st
     # --- magnetometer ---
     mag = None
     if mag_rows:
-        M = np.array(mag_rows, dtype=object)
-        mt = np.array([int(x) for x in M[:, 0]], dtype=np.int64)
-        MV = M[:, 2:].astype(float)
-        if np.all(mt == 0):
-            mt = np.array([int(x) for x in M[:, 1]], dtype=np.int64)
-        mt, MV = _sorted_unique(mt, MV, f"ros: {mag_c[0].topic}", notes)
+        mt, _, MV, _ = _stamped_rows(mag_rows, f"ros: {mag_c[0].topic}", notes)
         mag_frame = sorted(frames["mag"])[0].lstrip("/") if frames["mag"] else ""
         if mag_mounting_rpy_deg is not None:
             C_v_mag = mounting_matrix(str(path), mag_mounting_rpy_deg)
@@ -371,6 +354,21 @@ def read_rosbag(path: str | Path, *, imu_topic: str | None = None, fix_topic: st
     if seed_initial:
         _seed_initial(ds, imu_topic_name)
     return ds
+
+
+def _stamped_rows(rows, what, notes):
+    """Rows (stamp ns, bag receive ns, values...) as int64 stamps, int64 receive times and float
+    values, sorted by stamp without repeats, and whether the stamps are the rows' own: all-zero
+    header stamps fall back to the receive times."""
+    A = np.array(rows, dtype=object)
+    t_ns = np.array([int(x) for x in A[:, 0]], dtype=np.int64)
+    bag_ns = np.array([int(x) for x in A[:, 1]], dtype=np.int64)
+    from_header = bool(np.any(t_ns != 0))
+    if not from_header:
+        notes.append(f"{what}: header stamps are all zero; using bag receive times")
+        t_ns = bag_ns
+    t_ns, rows_kept = _sorted_unique(t_ns, np.arange(t_ns.size), what, notes)
+    return t_ns, bag_ns[rows_kept], A[rows_kept, 2:].astype(float), from_header
 
 
 def _sorted_unique(t_ns, V, what, notes):
