@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from scipy import stats
 
 from insfusion.evaluation.consistency import chi2_quantile, nees, nees_bounds, nis_by_sensor, summarize_nees
 from insfusion.evaluation.errors import NavErrors, attitude_phi
@@ -31,7 +32,6 @@ def test_nees_of_consistent_estimator_is_dof():
 
 
 def test_chi2_bounds_match_scipy():
-    stats = pytest.importorskip("scipy.stats")
     assert nees_bounds(10)[1] == pytest.approx(stats.chi2.ppf(0.975, 30) / 10, rel=1e-6)
     assert chi2_quantile(0.025, 60) == pytest.approx(stats.chi2.ppf(0.025, 60), rel=1e-3)
 

@@ -1,9 +1,8 @@
 import pytest
+from dask import distributed  # the dask extra, installed by tools/install.sh
 
 from insfusion import Config
 from insfusion.evaluation.montecarlo import run_study
-
-distributed = pytest.importorskip("dask.distributed")
 
 
 def test_study_on_local_dask_cluster():

@@ -3,6 +3,7 @@ import datetime as dt
 import math
 
 import numpy as np
+import pygeomag
 import pytest
 
 from insfusion.dataset import DatasetError
@@ -69,19 +70,17 @@ def test_cubeorange_start_time_from_gps(cube):
 
 
 def test_cubeorange_magnetometer_reads_087_of_model(cube):
-    geomag = pytest.importorskip("pygeomag")
     b = np.linalg.norm(cube.mag.field_b_T, axis=1).mean()
     assert 40e-6 < b < 50e-6                                  # tesla, not gauss
-    model = geomag.GeoMag(coefficients_file="wmm/WMM_2020.COF").calculate(
+    model = pygeomag.GeoMag(coefficients_file="wmm/WMM_2020.COF").calculate(
         glat=63.417, glon=10.408, alt=0.1, time=2021.30)
     ratio = b / (model.f * 1e-9)
     assert 0.84 < ratio < 0.90                                # the README's "about 0.87"
 
 
 def test_fmuv5_magnetometer_matches_model(fmu):
-    geomag = pytest.importorskip("pygeomag")
     b = np.linalg.norm(fmu.mag.field_b_T, axis=1).mean()
-    model = geomag.GeoMag(coefficients_file="wmm/WMM_2020.COF").calculate(
+    model = pygeomag.GeoMag(coefficients_file="wmm/WMM_2020.COF").calculate(
         glat=31.7534, glon=119.9146, alt=0.0, time=2023.83)
     assert 0.97 < b / (model.f * 1e-9) < 1.05
 

@@ -1,4 +1,4 @@
-"""The filter on the real logs in ../shared/data/logs (issue 5 deliverable 5).
+"""The filter on the real logs in tests/data/logs (issue 5 deliverable 5).
 
 Each log is read, aligned without a given initial state and run; numbers are compared with
 the references the logs carry: PX4's own vehicle_attitude (EKF2, a peer: never used to align)
@@ -16,21 +16,17 @@ from insfusion.config import Config
 from insfusion.params import KIND_GNSS_POSITION, KIND_MAG, STATUS_GATED, STATUS_USED
 
 ROOT = Path(__file__).resolve().parents[2]
-LOGS = ROOT.parent / "shared" / "data" / "logs"
+LOGS = ROOT / "tests" / "data" / "logs"
 CUBE = LOGS / "px4_cubeorange_stationary.ulg"
 FMU = LOGS / "px4_fmuv5_stationary.ulg"
 HUSKY = LOGS / "ros1_husky_drive.bag"
 
-pytestmark = pytest.mark.skipif(not LOGS.is_dir(), reason=f"real logs not found in {LOGS}")
-
-
 def _need(path):
     if not path.exists():
-        pytest.skip(f"{path} missing")
+        raise FileNotFoundError(f"{path} is missing: the real logs are part of the repository")
 
 
 def _load(path, **options):
-    pytest.importorskip("pyulog" if path.suffix == ".ulg" else "rosbags")
     from insfusion.io import load
     return load(path, **options)
 
@@ -220,7 +216,6 @@ def test_husky_run(husky, capsys):
                                         (HUSKY, ["--mounting-rpy-deg", "90", "0", "-90", "--noise-from-data"])])
 def test_cli_run_writes_solution_and_summary(tmp_path, name, extra):
     _need(name)
-    pytest.importorskip("pyulog" if name.suffix == ".ulg" else "rosbags")
     from insfusion.cli import main
     out = tmp_path / "out"
     report = tmp_path / "report"
