@@ -27,11 +27,25 @@ option(INSFUSION_NATIVE "Optimize for this machine's CPU (-march=native)" OFF)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 
+# Where the C++ package is installed: under the prefix for a plain install; inside the Python
+# package for the wheel, so that `pip install` alone serves a C++ consumer
+# (insfusion_DIR = $(python -m insfusion --cmake-dir)).
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+if(DEFINED SKBUILD)
+  set(INSFUSION_INSTALL_INCLUDEDIR insfusion/include)
+  set(INSFUSION_INSTALL_LIBDIR insfusion/lib)
+else()
+  set(INSFUSION_INSTALL_INCLUDEDIR ${CMAKE_INSTALL_INCLUDEDIR})
+  set(INSFUSION_INSTALL_LIBDIR ${CMAKE_INSTALL_LIBDIR})
+endif()
+set(INSFUSION_INSTALL_CMAKEDIR ${INSFUSION_INSTALL_LIBDIR}/cmake/insfusion)
+
 add_library(insfusion_headers INTERFACE)
 add_library(insfusion::headers ALIAS insfusion_headers)
 target_include_directories(insfusion_headers INTERFACE
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/cpp/include>
-  $<INSTALL_INTERFACE:include>)
+  $<INSTALL_INTERFACE:${INSFUSION_INSTALL_INCLUDEDIR}>)
 target_link_libraries(insfusion_headers INTERFACE Eigen3::Eigen)
 target_compile_features(insfusion_headers INTERFACE cxx_std_17)
 set_target_properties(insfusion_headers PROPERTIES EXPORT_NAME headers)
@@ -56,22 +70,19 @@ if(INSFUSION_BUILD_PYTHON)
   install(TARGETS _core DESTINATION insfusion)
 endif()
 
-if(NOT SKBUILD)
-  include(GNUInstallDirs)
-  include(CMakePackageConfigHelpers)
-  install(TARGETS insfusion_headers insfusion EXPORT insfusionTargets
-          ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
-  install(DIRECTORY cpp/include/insfusion DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-  install(EXPORT insfusionTargets NAMESPACE insfusion:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/insfusion)
-  configure_package_config_file(cpp/cmake/insfusionConfig.cmake.in
-    ${CMAKE_CURRENT_BINARY_DIR}/insfusionConfig.cmake
-    INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/insfusion)
-  write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/insfusionConfigVersion.cmake
-    COMPATIBILITY SameMinorVersion)
-  install(FILES ${CMAKE_CURRENT_BINARY_DIR}/insfusionConfig.cmake
-                ${CMAKE_CURRENT_BINARY_DIR}/insfusionConfigVersion.cmake
-          DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/insfusion)
-endif()
+# The C++ package (headers, static library, CMake files for find_package(insfusion)).
+install(TARGETS insfusion_headers insfusion EXPORT insfusionTargets
+        ARCHIVE DESTINATION ${INSFUSION_INSTALL_LIBDIR})
+install(DIRECTORY cpp/include/insfusion DESTINATION ${INSFUSION_INSTALL_INCLUDEDIR})
+install(EXPORT insfusionTargets NAMESPACE insfusion:: DESTINATION ${INSFUSION_INSTALL_CMAKEDIR})
+configure_package_config_file(cpp/cmake/insfusionConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/insfusionConfig.cmake
+  INSTALL_DESTINATION ${INSFUSION_INSTALL_CMAKEDIR})
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/insfusionConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/insfusionConfig.cmake
+              ${CMAKE_CURRENT_BINARY_DIR}/insfusionConfigVersion.cmake
+        DESTINATION ${INSFUSION_INSTALL_CMAKEDIR})
 
 if(INSFUSION_BUILD_TESTS)
   enable_testing()

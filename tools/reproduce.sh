@@ -5,4 +5,4 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash tools/install.sh
-insfusion reproduce --runs 3 --jobs "${JOBS:-2}" --report report --json report/table1.json "$@"
+.venv/bin/insfusion reproduce --runs 3 --jobs "${JOBS:-2}" --report report --json report/table1.json "$@"

@@ -1,4 +1,5 @@
-"""The command line (DESIGN.md §6): insfusion simulate | run | reproduce | evaluate | plot."""
+"""The command line (DESIGN.md §6): insfusion simulate | run | reproduce | evaluate | plot, and
+insfusion --cmake-dir (the installed C++ package, for find_package(insfusion))."""
 from __future__ import annotations
 
 import argparse
@@ -68,7 +69,10 @@ def cmd_run(args) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="insfusion", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser.add_argument("--cmake-dir", action="store_true",
+                        help="print the folder of the installed C++ CMake package (pass it as insfusion_DIR "
+                             "to find_package(insfusion)) and exit")
+    sub = parser.add_subparsers(dest="command")
 
     p = sub.add_parser("simulate", help="write a simulated dataset folder")
     _add_config_options(p)
@@ -133,7 +137,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.cmake_dir:
+        from .cpp_package import cmake_dir
+        try:
+            print(cmake_dir())
+        except FileNotFoundError as exc:
+            print(f"insfusion: error: {exc}", file=sys.stderr)
+            return 2
+        return 0
+    if args.command is None:
+        parser.error("a command is required (simulate, run, reproduce, evaluate, plot)")
     try:
         return args.func(args)
     except (ConfigError, DatasetError, ValueError, OSError, RuntimeError) as exc:
