@@ -41,19 +41,35 @@ void write_nav_row(double t_s, const NavState& s, double* r) {
 }
 
 /// Write the navigator's state into row k of the outputs.
-void write_state_row(const Navigator& nav, std::size_t k, BatchOutputs& out) {
+template <class L>
+void write_state_row(const Navigator<L>& nav, std::size_t k, BatchOutputs& out) {
   write_nav_row(nav.time_s(), nav.nav(), out.nav + k * kNavCols);
-  const StateMat& P = nav.covariance();
-  for (int i = 0; i < kNumStates; ++i) out.std_dev[k * kStdCols + i] = std::sqrt(std::max(P(i, i), 0.0));
+  const auto& P = nav.covariance();
+  for (int i = 0; i < L::kSize; ++i) out.std_dev[k * L::kSize + i] = std::sqrt(std::max(P(i, i), 0.0));
   double* c = out.cov_blocks + k * kCovBlockCols;
   for (int b = 0; b < 3; ++b)
     for (int i = 0; i < 3; ++i)
       for (int j = 0; j < 3; ++j) c[9 * b + 3 * i + j] = P(3 * b + i, 3 * b + j);
-  for (int i = 0; i < 3; ++i) out.bias[k * kBiasCols + i] = nav.gyro_bias_rad_s()(i);
-  for (int i = 0; i < 3; ++i) out.bias[k * kBiasCols + 3 + i] = nav.accel_bias_m_s2()(i);
+  const SensorEstimates& e = nav.estimates();
+  for (int i = 0; i < 3; ++i) out.bias[k * kBiasCols + i] = e.gyro_bias_rad_s(i);
+  for (int i = 0; i < 3; ++i) out.bias[k * kBiasCols + 3 + i] = e.accel_bias_m_s2(i);
+  constexpr int kExtra = L::kSize - kBaseStates;
+  if constexpr (kExtra > 0) {
+    double* x = out.extra + k * kExtra;
+    const auto put = [&x](const Vec3& v) {
+      for (int i = 0; i < 3; ++i) *x++ = v(i);
+    };
+    if constexpr (L::kHasMagBias) put(e.mag_bias_T);
+    if constexpr (L::kHasFieldError) put(e.field_error_T);
+    if constexpr (L::kHasScaleFactors) {
+      put(e.gyro_scale);
+      put(e.accel_scale);
+    }
+  }
 }
 
-void drain_records(const Navigator& nav, BatchOutputs& out) {
+template <class L>
+void drain_records(const Navigator<L>& nav, BatchOutputs& out) {
   for (int i = 0; i < nav.num_records(); ++i) {
     const InnovationRecord& rec = nav.record(i);
     double* r = out.innovations + out.n_innovations * kInnovationCols;
@@ -118,10 +134,12 @@ void validate_batch_inputs(const BatchInputs& in) {
   check_time("mag", in.mag, in.n_mag, kMagCols, false);
 }
 
-void run_batch(const FilterParams& params, InitialState init, const BatchInputs& in, BatchOutputs& out) {
-  validate_batch_inputs(in);
+namespace {
+
+template <class L>
+void run_batch_in(const FilterParams& params, InitialState init, const BatchInputs& in, BatchOutputs& out) {
   init.t_s = in.imu[0];
-  Navigator nav(params, init);
+  Navigator<L> nav(params, init);
   out.n_innovations = 0;
   const double tol = params.time_tolerance_s;
   std::size_t ig = 0, im = 0;
@@ -130,7 +148,7 @@ void run_batch(const FilterParams& params, InitialState init, const BatchInputs&
       nav.push_gnss(gnss_fix_from_row(in.gnss + ig * kGnssCols));
       drain_records(nav, out);
     }
-    if (!params.use_mag) return;
+    if (!params.mag.use) return;
     for (; im < in.n_mag && in.mag[im * kMagCols] <= t_limit; ++im) {
       nav.push_mag(mag_sample_from_row(in.mag + im * kMagCols));
       drain_records(nav, out);
@@ -147,6 +165,15 @@ void run_batch(const FilterParams& params, InitialState init, const BatchInputs&
     drain_records(nav, out);
     write_state_row(nav, k, out);
   }
+}
+
+}  // namespace
+
+void run_batch(const FilterParams& params, const InitialState& init, const BatchInputs& in, BatchOutputs& out) {
+  validate_batch_inputs(in);
+  if (state_size(params.layout) > kBaseStates && out.extra == nullptr)
+    throw std::invalid_argument("run_batch: this state layout needs the extra output buffer");
+  with_layout(params.layout, [&](auto layout) { run_batch_in<decltype(layout)>(params, init, in, out); });
 }
 
 void run_free_inertial(const NavState& start, const double* imu, std::size_t n_imu, double* nav_out) {

@@ -4,7 +4,9 @@
 #include <Eigen/Dense>
 #include <unsupported/Eigen/MatrixFunctions>
 
+#include "insfusion/error_model.hpp"
 #include "insfusion/kalman.hpp"
+#include "layout15.hpp"
 
 using namespace insfusion;
 
@@ -18,7 +20,7 @@ StateMat random_covariance(int seed) {
 
 TEST_CASE("sequential scalar Joseph updates equal the vector Joseph update for diagonal R") {
   const StateMat P0 = random_covariance(3);
-  MeasurementBlock<3> m;
+  MeasurementBlock<3, kNumStates> m;
   std::srand(7);
   m.H = Eigen::Matrix<double, 3, kNumStates>::Random();
   m.z = Vec3(0.3, -1.2, 0.8);
@@ -42,7 +44,7 @@ TEST_CASE("sequential scalar Joseph updates equal the vector Joseph update for d
 
 TEST_CASE("the Joseph form keeps P positive definite for a near-perfect measurement") {
   StateMat P = random_covariance(5) * 1e4;
-  MeasurementBlock<3> m;
+  MeasurementBlock<3, kNumStates> m;
   m.H.setZero();
   m.H.block<3, 3>(0, 0) = Mat3::Identity();
   m.z = Vec3(1.0, 2.0, 3.0);
@@ -100,9 +102,9 @@ TEST_CASE("the fused predictions equal Phi P Phi^T + Qd") {
   noise.accel_markov_sigma_m_s2 = 0.03;
   StateMat F;
   NoiseInputMat G;
-  error_model_jacobians(nav, Vec3(0.4, 0.9, -9.6), noise, F, G);
+  error_model_jacobians<L15>(nav, Vec3(0.4, 0.9, -9.6), Vec3(0.01, -0.02, 0.3), noise, MagErrorModel{}, F, G);
   const double dt = 0.01;
-  const NoiseDensityVec qc = noise_densities(noise);
+  const NoiseDensityVec qc = noise_densities<L15>(noise, MagErrorModel{});
   const StateMat P0 = random_covariance(11);
   for (const bool second_order : {false, true}) {
     const StateMat Phi = transition_matrix(F, dt, second_order);

@@ -7,6 +7,7 @@
 
 #include "insfusion/batch.hpp"
 #include "insfusion/navigator.hpp"
+#include "layout15.hpp"
 
 using namespace insfusion;
 
@@ -49,7 +50,7 @@ GnssFix fix_at(double t, double north_offset_m = 0.0) {
 
 TEST_CASE("closed loop with perfect sensors and perfect GNSS stays on the truth") {
   const Mat3 C_nb = dcm_from_euler(Vec3(0.02, -0.01, 1.0));
-  Navigator nav(paper_like_params(), stationary_start(C_nb));
+  Navigator<L15> nav(paper_like_params(), stationary_start(C_nb));
   const double dt = 0.01;
   const Vec3 dtheta = C_nb.transpose() * omega_ie_n(kLat) * dt;
   const Vec3 dvel = -C_nb.transpose() * gravity_n(kLat, kHeight) * dt;
@@ -82,11 +83,11 @@ TEST_CASE("a fix between two IMU samples is applied at its own time") {
   const double t_fix = 10.5 * dt;
 
   // A: the navigator splits the step at the fix.
-  Navigator a(paper_like_params(), stationary_start(C_nb));
+  Navigator<L15> a(paper_like_params(), stationary_start(C_nb));
   // B: the same IMU data delivered as two half samples around the fix.
-  Navigator b(paper_like_params(), stationary_start(C_nb));
+  Navigator<L15> b(paper_like_params(), stationary_start(C_nb));
   // C: the fix stamped at the next IMU sample (what rounding to a sample would do).
-  Navigator c(paper_like_params(), stationary_start(C_nb));
+  Navigator<L15> c(paper_like_params(), stationary_start(C_nb));
   for (int k = 1; k <= 20; ++k) {
     const double t = k * dt;
     if (k == 11) {
@@ -111,7 +112,7 @@ TEST_CASE("a fix between two IMU samples is applied at its own time") {
 }
 
 TEST_CASE("stale measurements are recorded and not used; queued ones wait for the IMU") {
-  Navigator nav(paper_like_params(), stationary_start(Mat3::Identity()));
+  Navigator<L15> nav(paper_like_params(), stationary_start(Mat3::Identity()));
   nav.push_imu(1.0, Vec3::Zero(), -gravity_n(kLat, kHeight));
   nav.push_gnss(fix_at(0.5));
   REQUIRE(nav.num_records() == 2);  // position and velocity
@@ -129,14 +130,14 @@ TEST_CASE("stale measurements are recorded and not used; queued ones wait for th
 
 TEST_CASE("the magnitude gate rejects a magnetometer that reads 0.87 of the model") {
   const Mat3 C_nb = Mat3::Identity();
-  Navigator nav(paper_like_params(), stationary_start(C_nb));
+  Navigator<L15> nav(paper_like_params(), stationary_start(C_nb));
   MagSample mag;
   mag.t_s = 0.0;
   mag.model_n_T = Vec3(15e-6, 1e-6, 50e-6);
   mag.field_b_T = 0.87 * mag.model_n_T;
   nav.push_mag(mag);
   REQUIRE(nav.num_records() == 1);
-  CHECK(nav.record(0).status == UpdateStatus::kGated);
+  CHECK(nav.record(0).status == UpdateStatus::kGatedMagnitude);
   mag.field_b_T = 0.95 * mag.model_n_T;
   nav.push_mag(mag);
   REQUIRE(nav.num_records() == 1);
@@ -145,8 +146,8 @@ TEST_CASE("the magnitude gate rejects a magnetometer that reads 0.87 of the mode
 
 TEST_CASE("the magnetometer NIS gate rejects a field of the right size pointing the wrong way") {
   FilterParams params = paper_like_params();
-  params.mag_nis_gate = 30.0;
-  Navigator nav(params, stationary_start(Mat3::Identity()));
+  params.mag.nis_gate = 30.0;
+  Navigator<L15> nav(params, stationary_start(Mat3::Identity()));
   MagSample mag;
   mag.model_n_T = Vec3(15e-6, 1e-6, 50e-6);
   mag.field_b_T = dcm_from_euler(Vec3(0.0, 1.4, 0.0)) * mag.model_n_T;  // 80 deg off, same magnitude
@@ -157,6 +158,174 @@ TEST_CASE("the magnetometer NIS gate rejects a field of the right size pointing 
   mag.field_b_T = mag.model_n_T + Vec3(4e-7, -4e-7, 2e-7);  // within the noise
   nav.push_mag(mag);
   CHECK(nav.record(0).status == UpdateStatus::kUsed);
+}
+
+namespace {
+
+/// A start for a layout: the 15-state sigmas of stationary_start, then hard_iron_sigma_T for the
+/// magnetometer bias, 0.15 uT for the field error.
+template <class L>
+InitialState start_with_blocks(const Mat3& C_nb, double hard_iron_sigma_T = 0.5e-6) {
+  InitialState init = stationary_start(C_nb);
+  const CovarianceMatrix P15 = init.P0;
+  init.P0 = CovarianceMatrix::Zero(L::kSize, L::kSize);
+  init.P0.topLeftCorner(kNumStates, kNumStates) = P15;
+  if constexpr (L::kHasMagBias)
+    init.P0.template block<3, 3>(at<L::kMagBias>(), at<L::kMagBias>()) =
+        Mat3::Identity() * hard_iron_sigma_T * hard_iron_sigma_T;
+  if constexpr (L::kHasFieldError)
+    init.P0.template block<3, 3>(at<L::kFieldError>(), at<L::kFieldError>()) = Mat3::Identity() * 2.25e-14;
+  return init;
+}
+
+}  // namespace
+
+TEST_CASE("while the hard iron is not learned only the field strength is fused, widened by its 1-sigma") {
+  using L = StateLayout<true, false, false>;
+  FilterParams params = paper_like_params();
+  params.layout = LayoutFlags{true, false, false};
+  params.mag.dip_gate_rad = 10.0 * M_PI / 180.0;
+  Navigator<L> nav(params, start_with_blocks<L>(Mat3::Identity(), 5e-6));
+  MagSample mag;
+  mag.model_n_T = Vec3(15e-6, 1e-6, 50e-6);
+  mag.field_b_T = 0.87 * mag.model_n_T;  // 6.8 uT short: within 10 % + 3 x 5 uT
+  const Quat q_before = nav.nav().q_nb;
+  nav.push_mag(mag);
+  CHECK(nav.record(0).kind == MeasurementKind::kMagMagnitude);
+  CHECK(nav.record(0).status == UpdateStatus::kUsed);
+  CHECK(std::isnan(nav.record(0).z(1)));
+  CHECK(nav.nav().q_nb.coeffs() == q_before.coeffs());   // the attitude is not touched
+  CHECK(nav.estimates().mag_bias_T == Vec3::Zero());     // one direction, one open bin: nothing learned
+  // 5 uT is not 5 % of the 15 uT horizontal field: still learning, the dip is not checked yet;
+  // a sample turned by 54 deg closes the first bin, which enters the sphere fit
+  mag.field_b_T = dcm_from_euler(Vec3(0.0, 0.95, 0.0)).transpose() * mag.model_n_T;
+  nav.push_mag(mag);
+  CHECK(nav.record(0).kind == MeasurementKind::kMagMagnitude);
+  CHECK(nav.nav().q_nb.coeffs() == q_before.coeffs());
+  // the hard iron moves (0.57 uT: one bin says little while c, standing for |b|^2, is free)
+  CHECK(nav.estimates().mag_bias_T.norm() > 1e-7);
+}
+
+TEST_CASE("once the hard iron is learned: the 3-axis block, the magnitude check and the dip check") {
+  using L = StateLayout<true, false, false>;
+  FilterParams params = paper_like_params();
+  params.layout = LayoutFlags{true, false, false};
+  params.mag.dip_gate_rad = 10.0 * M_PI / 180.0;
+  Navigator<L> nav(params, start_with_blocks<L>(Mat3::Identity(), 0.5e-6));
+  MagSample mag;
+  mag.model_n_T = Vec3(15e-6, 1e-6, 50e-6);
+  mag.field_b_T = 0.86 * mag.model_n_T;  // 7.3 uT short: outside 10 % (5.2 uT) + 3 x 0.5 uT
+  nav.push_mag(mag);
+  CHECK(nav.record(0).kind == MeasurementKind::kMagnetometer);
+  CHECK(nav.record(0).status == UpdateStatus::kGatedMagnitude);
+  mag.field_b_T = 0.95 * mag.model_n_T;
+  nav.push_mag(mag);
+  CHECK(nav.record(0).status == UpdateStatus::kUsed);
+  // A field of the model's size dipping 55 deg less than the model's (73 deg): the dip check.
+  mag.field_b_T = dcm_from_euler(Vec3(0.0, 0.95, 0.0)).transpose() * mag.model_n_T;
+  nav.push_mag(mag);
+  CHECK(nav.record(0).status == UpdateStatus::kGatedDip);
+}
+
+TEST_CASE("a heading-only magnetometer update never moves roll or pitch") {
+  FilterParams params = paper_like_params();
+  params.mag.fusion = MagFusion::kHeading;
+  const Mat3 C_nb = dcm_from_euler(Vec3(0.05, -0.08, 1.0));
+  InitialState init = stationary_start(C_nb);
+  init.P0(kAtt + 2, kAtt + 2) = 0.1;  // yaw poorly known, correlated with the tilt below
+  init.P0(kAtt, kAtt + 2) = init.P0(kAtt + 2, kAtt) = 0.3 * std::sqrt(0.1 * 4e-4);
+  Navigator<L15> nav(params, init);
+  MagSample mag;
+  mag.model_n_T = Vec3(17e-6, 1e-6, 48e-6);
+  mag.field_b_T = dcm_from_euler(Vec3(0.05, -0.08, 1.2)).transpose() * mag.model_n_T;  // yaw 1.2 rad really
+  const Vec3 before = euler_from_dcm(nav.nav().q_nb.toRotationMatrix());
+  nav.push_mag(mag);
+  REQUIRE(nav.record(0).kind == MeasurementKind::kMagHeading);
+  REQUIRE(nav.record(0).status == UpdateStatus::kUsed);
+  const Vec3 after = euler_from_dcm(nav.nav().q_nb.toRotationMatrix());
+  CHECK(std::abs(after.x() - before.x()) < 1e-14);
+  CHECK(std::abs(after.y() - before.y()) < 1e-14);
+  CHECK(after.z() - before.z() > 0.05);  // yaw moved toward 1.2 rad
+  CHECK(std::isnan(nav.record(0).z(1)));
+  // The same sample in vector mode does move the tilt through the correlation.
+  params.mag.fusion = MagFusion::kVector;
+  Navigator<L15> vec(params, init);
+  vec.push_mag(mag);
+  CHECK(std::abs(euler_from_dcm(vec.nav().q_nb.toRotationMatrix()).x() - before.x()) > 1e-6);
+}
+
+namespace {
+
+/// A vehicle at rest with GNSS at 1 Hz and a magnetometer at 100 Hz, in auto fusion with the
+/// default gates; run_for adds error_b to the magnetometer for `seconds` and counts what was used.
+struct AutoFusionRig {
+  using L = StateLayout<true, true, false>;
+  Navigator<L> nav;
+  MagSample mag;
+  double t = 0.0;
+  int used_3_axis = 0, used_heading = 0, gated_magnitude = 0;
+
+  static FilterParams params() {
+    FilterParams p = paper_like_params();
+    p.layout = LayoutFlags{true, true, false};
+    p.mag.fusion = MagFusion::kAuto;
+    p.mag.nis_gate = 30.0;  // the defaults: 3 dof, and the same tail probability for 1 dof
+    p.mag.heading_nis_gate = 23.3;
+    p.mag.dip_gate_rad = 10.0 * M_PI / 180.0;
+    p.mag.auto_window_s = 2.0;
+    return p;
+  }
+  AutoFusionRig() : nav(params(), start_with_blocks<L>(Mat3::Identity())) { mag.model_n_T = Vec3(17e-6, 1e-6, 48e-6); }
+
+  void run_for(double seconds, const Vec3& error_b) {
+    used_3_axis = used_heading = gated_magnitude = 0;
+    const Vec3 dtheta = omega_ie_n(kLat) * 0.01, dvel = -gravity_n(kLat, kHeight) * 0.01;
+    for (int k = 0; k < int(seconds * 100); ++k) {
+      t += 0.01;
+      if (k % 100 == 0) nav.push_gnss(fix_at(t));
+      nav.push_imu(t, dtheta, dvel);
+      mag.t_s = t;
+      mag.field_b_T = mag.model_n_T + error_b;
+      nav.push_mag(mag);
+      for (int i = 0; i < nav.num_records(); ++i) {
+        const InnovationRecord& r = nav.record(i);
+        used_3_axis += r.kind == MeasurementKind::kMagnetometer && r.status == UpdateStatus::kUsed;
+        used_heading += r.kind == MeasurementKind::kMagHeading && r.status == UpdateStatus::kUsed;
+        gated_magnitude += r.status == UpdateStatus::kGatedMagnitude;
+      }
+    }
+  }
+};
+
+}  // namespace
+
+TEST_CASE("a 20 uT disturbance fails the magnitude check: nothing learned, the magnetometer used again at once") {
+  AutoFusionRig rig;
+  rig.run_for(5.0, Vec3::Zero());
+  const Vec3 hard_iron = rig.nav.estimates().mag_bias_T;
+  const Quat q = rig.nav.nav().q_nb;
+  rig.run_for(10.0, Vec3(12e-6, -10e-6, 12e-6));  // 20 uT, |m| 32 % up
+  CHECK(rig.gated_magnitude == 1000);
+  CHECK_FALSE(rig.nav.mag_heading_mode());         // rejected samples leave the auto mode alone
+  CHECK((rig.nav.estimates().mag_bias_T - hard_iron).norm() < 1e-12);
+  CHECK(q.angularDistance(rig.nav.nav().q_nb) < 2e-4);  // the gyros' drift only
+  rig.run_for(1.0, Vec3::Zero());
+  CHECK(rig.used_3_axis > 95);
+}
+
+TEST_CASE("auto fusion turns to heading under a direction error the chi-square gate rejects, and back") {
+  AutoFusionRig rig;
+  rig.run_for(5.0, Vec3::Zero());
+  CHECK_FALSE(rig.nav.mag_heading_mode());
+  // 8 uT east: the strength changes by 1.5 %, the dip by 2.3 deg (both checks pass), the heading by 24 deg
+  rig.run_for(10.0, Vec3(0.0, 8e-6, 0.0));
+  CHECK(rig.nav.mag_heading_mode());
+  CHECK(rig.used_heading == 0);                    // the heading gate rejects it too
+  rig.run_for(1.0, Vec3::Zero());
+  CHECK(rig.used_heading > 90);                    // the heading is used again at once
+  rig.run_for(15.0, Vec3::Zero());
+  CHECK_FALSE(rig.nav.mag_heading_mode());         // and the 3-axis fusion after a few windows
+  CHECK(rig.used_3_axis > 0);
 }
 
 TEST_CASE("the batch driver equals streaming pushes") {
@@ -184,14 +353,14 @@ TEST_CASE("the batch driver equals streaming pushes") {
     }
   }
   BatchInputs in{imu.data(), std::size_t(n), gnss.data(), gnss.size() / kGnssCols, mag.data(), mag.size() / kMagCols};
-  std::vector<double> nav_out(n * kNavCols), std_out(n * kStdCols), cov(n * kCovBlockCols), bias(n * kBiasCols),
+  std::vector<double> nav_out(n * kNavCols), std_out(n * kNumStates), cov(n * kCovBlockCols), bias(n * kBiasCols),
       innov(innovation_capacity(in) * kInnovationCols);
   BatchOutputs out{nav_out.data(), std_out.data(), cov.data(), bias.data(), innov.data(), 0};
   run_batch(params, init, in, out);
 
   InitialState init_t = init;
   init_t.t_s = imu[0];
-  Navigator nav(params, init_t);
+  Navigator<L15> nav(params, init_t);
   std::size_t ig = 0, im = 0, records = 0;
   for (int k = 0; k < n; ++k) {
     const double t = imu[k * kImuCols];
@@ -215,7 +384,7 @@ TEST_CASE("the batch driver equals streaming pushes") {
   const double* last = &nav_out[(n - 1) * kNavCols];
   CHECK(last[1] == nav.nav().lat_rad);
   CHECK(last[4] == nav.nav().vel_n.x());
-  CHECK(std_out[(n - 1) * kStdCols + kAtt + 2] == std::sqrt(nav.covariance()(kAtt + 2, kAtt + 2)));
+  CHECK(std_out[(n - 1) * kNumStates + kAtt + 2] == std::sqrt(nav.covariance()(kAtt + 2, kAtt + 2)));
 }
 
 TEST_CASE("bad batch input is rejected with the array, row and column named") {
@@ -234,9 +403,9 @@ TEST_CASE("an increment variance adds to the attitude and velocity blocks howeve
   const Vec3 dtheta = omega_ie_n(kLat) * dt;
   const Vec3 dvel = -gravity_n(kLat, kHeight) * dt;
   const double var_att = 1e-6, var_vel = 4e-4;
-  Navigator plain(paper_like_params(), stationary_start(C_nb));
-  Navigator whole(paper_like_params(), stationary_start(C_nb));
-  Navigator split(paper_like_params(), stationary_start(C_nb));
+  Navigator<L15> plain(paper_like_params(), stationary_start(C_nb));
+  Navigator<L15> whole(paper_like_params(), stationary_start(C_nb));
+  Navigator<L15> split(paper_like_params(), stationary_start(C_nb));
   plain.push_imu(dt, dtheta, dvel);
   whole.push_imu(dt, dtheta, dvel, var_att, var_vel);
   GnssFix uninformative = fix_at(0.3 * dt);
@@ -266,14 +435,14 @@ TEST_CASE("the batch driver passes each row's increment variance and checks it")
     var.insert(var.end(), {1e-6 * k, 1e-4 * k});
   }
   BatchInputs in{imu.data(), 4, nullptr, 0, nullptr, 0, var.data()};
-  std::vector<double> nav(4 * kNavCols), sd(4 * kStdCols), cov(4 * kCovBlockCols), bias(4 * kBiasCols);
+  std::vector<double> nav(4 * kNavCols), sd(4 * kNumStates), cov(4 * kCovBlockCols), bias(4 * kBiasCols);
   BatchOutputs out{nav.data(), sd.data(), cov.data(), bias.data(), nullptr, 0};
   run_batch(paper_like_params(), stationary_start(Mat3::Identity()), in, out);
-  Navigator stream(paper_like_params(), stationary_start(Mat3::Identity()));
+  Navigator<L15> stream(paper_like_params(), stationary_start(Mat3::Identity()));
   for (int k = 1; k < 4; ++k)
     stream.push_imu(k * dt, Vec3::Zero(), Vec3(imu[7 * k + 4], imu[7 * k + 5], imu[7 * k + 6]), var[2 * k],
                     var[2 * k + 1]);
-  for (int i = 0; i < kNumStates; ++i) CHECK(sd[3 * kStdCols + i] == std::sqrt(stream.covariance()(i, i)));
+  for (int i = 0; i < kNumStates; ++i) CHECK(sd[3 * kNumStates + i] == std::sqrt(stream.covariance()(i, i)));
   var[5] = -1e-3;
   CHECK_THROWS_WITH_AS(validate_batch_inputs(in), doctest::Contains("imu_increment_var: row 2, column 1"),
                        std::invalid_argument);

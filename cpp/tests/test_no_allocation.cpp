@@ -24,7 +24,7 @@ void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 
 using namespace insfusion;
 
-TEST_CASE("run_batch makes no heap allocation") {
+static void run_counting_allocations(const LayoutFlags& layout) {
   const int n = 3000;
   std::vector<double> imu(n * kImuCols), gnss, mag;
   for (int k = 0; k < n; ++k) {
@@ -45,10 +45,14 @@ TEST_CASE("run_batch makes no heap allocation") {
   FilterParams params;
   params.noise.gyro_white_rad_s = 1e-3;
   params.noise.accel_white_m_s2 = 0.05;
+  params.layout = layout;
+  params.mag.fusion = MagFusion::kAuto;
+  const int n_states = state_size(layout);
+  init.P0 = CovarianceMatrix::Identity(n_states, n_states);
   BatchInputs in{imu.data(), std::size_t(n), gnss.data(), gnss.size() / kGnssCols, mag.data(), mag.size() / kMagCols};
-  std::vector<double> nav(n * kNavCols), sd(n * kStdCols), cov(n * kCovBlockCols), bias(n * kBiasCols),
-      innov(innovation_capacity(in) * kInnovationCols);
-  BatchOutputs out{nav.data(), sd.data(), cov.data(), bias.data(), innov.data(), 0};
+  std::vector<double> nav(n * kNavCols), sd(n * n_states), cov(n * kCovBlockCols), bias(n * kBiasCols),
+      innov(innovation_capacity(in) * kInnovationCols), extra(n * (n_states - kBaseStates) + 1);
+  BatchOutputs out{nav.data(), sd.data(), cov.data(), bias.data(), innov.data(), 0, extra.data()};
   g_allocations = 0;
   g_counting = true;
   run_batch(params, init, in, out);
@@ -56,4 +60,9 @@ TEST_CASE("run_batch makes no heap allocation") {
   CHECK(out.n_innovations == 2 * in.n_gnss + in.n_mag);
   // The Navigator itself lives on the stack inside run_batch: nothing at all is allocated.
   CHECK(g_allocations.load() == 0);
+}
+
+TEST_CASE("run_batch makes no heap allocation") {
+  SUBCASE("15 states") { run_counting_allocations(LayoutFlags{}); }
+  SUBCASE("27 states, magnetometer in auto mode") { run_counting_allocations(LayoutFlags{true, true, true}); }
 }

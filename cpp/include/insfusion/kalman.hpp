@@ -1,21 +1,19 @@
-// Kalman predict and Joseph-form update (docs/algorithm.md §4, §6):
+// Kalman predict and Joseph-form update for an n-state filter (docs/algorithm.md §4, §6):
 //   predict   P = Phi P Phi^T + Qd
 //   update    S = H P H^T + R, nis = z^T S^-1 z, then sequential scalar rows (R diagonal):
-//             K = P h^T / (h P h^T + r), x += K (z_i - h x),
-//             P = (I - K h) P (I - K h)^T + K r K^T
+//             K = P h^T / (h P h^T + r)  (optionally times a 0/1 mask: some rows held at zero),
+//             x += K (z_i - h x),  P = (I - K h) P (I - K h)^T + K r K^T  (exact for any K)
 #pragma once
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
 
-#include "insfusion/error_model.hpp"
-
 namespace insfusion {
 
-template <int M>
+template <int M, int N>
 struct MeasurementBlock {
   Eigen::Matrix<double, M, 1> z;                 // innovation: computed minus measured
-  Eigen::Matrix<double, M, kNumStates> H;
+  Eigen::Matrix<double, M, N> H;
   Eigen::Matrix<double, M, 1> r;                 // diagonal of R
 };
 
@@ -26,32 +24,43 @@ struct InnovationStats {
   double nis = 0.0;
 };
 
-inline void symmetrize(StateMat& P) { P = 0.5 * (P + P.transpose()).eval(); }
+template <int N>
+void symmetrize(Eigen::Matrix<double, N, N>& P) {
+  P = 0.5 * (P + P.transpose()).eval();
+}
 
 /// P = Phi P Phi^T + Qd, kept symmetric.
-inline void kalman_predict(StateMat& P, const StateMat& Phi, const StateMat& Qd) {
-  StateMat PhiP;
+template <int N>
+void kalman_predict(Eigen::Matrix<double, N, N>& P, const Eigen::Matrix<double, N, N>& Phi,
+                    const Eigen::Matrix<double, N, N>& Qd) {
+  Eigen::Matrix<double, N, N> PhiP;
   PhiP.noalias() = Phi * P;
   P.noalias() = PhiP * Phi.transpose();
   P += Qd;
   symmetrize(P);
 }
 
-/// F X for the phi-model F: its navigation rows (0-8) are dense, its bias rows diagonal.
-inline StateMat error_model_times(const StateMat& F, const StateMat& X) {
-  StateMat FX;
-  FX.topRows<kGyroBias>().noalias() = F.topRows<kGyroBias>() * X;
-  FX.bottomRows<6>() = F.diagonal().tail<6>().asDiagonal() * X.bottomRows<6>();
+/// F X for the phi-model F of any layout: its navigation rows (0-8) are dense, every row below
+/// (biases, scale factors, magnetometer blocks: Gauss-Markov) is diagonal.
+template <int N>
+Eigen::Matrix<double, N, N> error_model_times(const Eigen::Matrix<double, N, N>& F,
+                                              const Eigen::Matrix<double, N, N>& X) {
+  constexpr int kNav = 9;
+  Eigen::Matrix<double, N, N> FX;
+  FX.template topRows<kNav>().noalias() = F.template topRows<kNav>() * X;
+  FX.template bottomRows<N - kNav>() = F.diagonal().template tail<N - kNav>().asDiagonal() * X.template bottomRows<N - kNav>();
   return FX;
 }
 
 /// First-order prediction with the trapezoidal Qd folded in, using the sparsity of F:
 ///   Phi = I + F dt,  Phi (P + Q/2) Phi^T + Q/2 = A + dt (F A + (F A)^T) + dt^2 F (F A)^T + Q/2,
 ///   A = P + Q/2 — the same as kalman_predict(P, Phi, Qd) up to rounding.
-inline void kalman_predict_first_order(StateMat& P, const StateMat& F, double dt, const StateMat& Q) {
+template <int N>
+void kalman_predict_first_order(Eigen::Matrix<double, N, N>& P, const Eigen::Matrix<double, N, N>& F, double dt,
+                                const Eigen::Matrix<double, N, N>& Q) {
   P.noalias() += 0.5 * Q;
-  const StateMat FA = error_model_times(F, P);
-  const StateMat FAFt = error_model_times(F, FA.transpose());
+  const Eigen::Matrix<double, N, N> FA = error_model_times(F, P);
+  const Eigen::Matrix<double, N, N> FAFt = error_model_times<N>(F, FA.transpose());
   P.noalias() += dt * (FA + FA.transpose());
   P.noalias() += (dt * dt) * FAFt;
   P.noalias() += 0.5 * Q;
@@ -60,8 +69,10 @@ inline void kalman_predict_first_order(StateMat& P, const StateMat& F, double dt
 
 /// The same prediction with the trapezoidal Qd = (Phi Q Phi^T + Q)/2 folded in:
 /// Phi P Phi^T + Qd = Phi (P + Q/2) Phi^T + Q/2, one triple product instead of two.
-inline void kalman_predict_trapezoidal(StateMat& P, const StateMat& Phi, const StateMat& Q) {
-  StateMat PhiP;
+template <int N>
+void kalman_predict_trapezoidal(Eigen::Matrix<double, N, N>& P, const Eigen::Matrix<double, N, N>& Phi,
+                                const Eigen::Matrix<double, N, N>& Q) {
+  Eigen::Matrix<double, N, N> PhiP;
   P.noalias() += 0.5 * Q;
   PhiP.noalias() = Phi * P;
   P.noalias() = PhiP * Phi.transpose();
@@ -70,10 +81,10 @@ inline void kalman_predict_trapezoidal(StateMat& P, const StateMat& Phi, const S
 }
 
 /// Innovation covariance diagonal and normalized innovation squared of a block.
-template <int M>
-InnovationStats<M> innovation_stats(const StateMat& P, const MeasurementBlock<M>& m) {
+template <int M, int N>
+InnovationStats<M> innovation_stats(const Eigen::Matrix<double, N, N>& P, const MeasurementBlock<M, N>& m) {
   using MatM = Eigen::Matrix<double, M, M>;
-  const Eigen::Matrix<double, kNumStates, M> PHt = P * m.H.transpose();
+  const Eigen::Matrix<double, N, M> PHt = P * m.H.transpose();
   MatM S = m.H * PHt;
   S.diagonal() += m.r;
   InnovationStats<M> st;
@@ -82,19 +93,24 @@ InnovationStats<M> innovation_stats(const StateMat& P, const MeasurementBlock<M>
   return st;
 }
 
-/// Sequential scalar Joseph updates of x and P by the rows of the block.
-template <int M>
-void kalman_update(StateVec& x, StateMat& P, const MeasurementBlock<M>& m) {
+/// Sequential scalar Joseph updates of x and P by the rows of the block; gain_mask (0 or 1 per
+/// state, nullptr: all 1) holds the gain of some states at zero (§5, §5a).
+template <int M, int N>
+void kalman_update(Eigen::Matrix<double, N, 1>& x, Eigen::Matrix<double, N, N>& P, const MeasurementBlock<M, N>& m,
+                   const Eigen::Matrix<double, N, 1>* gain_mask = nullptr) {
+  using Vec = Eigen::Matrix<double, N, 1>;
+  using Mat = Eigen::Matrix<double, N, N>;
   for (int i = 0; i < M; ++i) {
-    const Eigen::Matrix<double, 1, kNumStates> h = m.H.row(i);
-    const StateVec a = P * h.transpose();
+    const Eigen::Matrix<double, 1, N> h = m.H.row(i);
+    const Vec a = P * h.transpose();
     const double s = h.dot(a) + m.r(i);
-    const StateVec K = a / s;
+    Vec K = a / s;
+    if (gain_mask) K.array() *= gain_mask->array();
     x += K * (m.z(i) - h.dot(x));
     // Joseph form, in the order B = (I - K h) P, P = B (I - K h)^T + K r K^T.
-    StateMat B = P;
+    Mat B = P;
     B.noalias() -= K * (h * P);
-    const StateVec Bh = B * h.transpose();
+    const Vec Bh = B * h.transpose();
     P = B;
     P.noalias() -= Bh * K.transpose();
     P.noalias() += m.r(i) * K * K.transpose();

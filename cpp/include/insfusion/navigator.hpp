@@ -1,7 +1,7 @@
-// The streaming engine (docs/algorithm.md §7-8): predict at every IMU increment, GNSS and
-// magnetometer updates at their own times (an IMU step is split at a measurement's time),
-// closed-loop feedback and reset of the error state. Fixed-size storage only: nothing is
-// allocated per sample.
+// The streaming engine for a state layout L (docs/algorithm.md §5a, §7-8): predict at every IMU
+// increment, GNSS and magnetometer updates at their own times (an IMU step is split at a
+// measurement's time), closed-loop feedback and reset of the error state. Fixed-size storage
+// only: nothing is allocated per sample.
 #pragma once
 
 #include <array>
@@ -9,8 +9,12 @@
 #include <stdexcept>
 #include <string>
 
+#include <Eigen/Eigenvalues>
+
 #include "insfusion/error_model.hpp"
 #include "insfusion/kalman.hpp"
+#include "insfusion/layout.hpp"
+#include "insfusion/magnetometer.hpp"
 #include "insfusion/measurements.hpp"
 #include "insfusion/mechanization.hpp"
 
@@ -18,29 +22,42 @@ namespace insfusion {
 
 struct FilterParams {
   ImuNoise noise;
-  double mag_white_T = 0.4e-6;
-  double mag_gate_fraction = 0.10;
+  MagnetometerParams mag;
+  LayoutFlags layout;
   double gnss_pos_nis_gate = 0.0;   // chi-square threshold, 0 = off
   double gnss_vel_nis_gate = 0.0;
-  double mag_nis_gate = 0.0;
   Vec3 lever_arm_b_m = Vec3::Zero();
   bool second_order_phi = false;
   double time_tolerance_s = 1e-6;
-  bool use_mag = true;
 };
+
+/// The estimates the filter feeds back into (§0.1, §7); those of blocks absent from the layout
+/// stay zero.
+struct SensorEstimates {
+  Vec3 gyro_bias_rad_s = Vec3::Zero();
+  Vec3 accel_bias_m_s2 = Vec3::Zero();
+  Vec3 mag_bias_T = Vec3::Zero();      // body FRD
+  Vec3 field_error_T = Vec3::Zero();   // NED
+  Vec3 gyro_scale = Vec3::Zero();
+  Vec3 accel_scale = Vec3::Zero();
+};
+
+/// A covariance of any layout, stored inline (no heap): rows = cols = the layout's size.
+using CovarianceMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor, kMaxStates, kMaxStates>;
 
 struct InitialState {
   double t_s = 0.0;
   NavState nav;
-  Vec3 gyro_bias_rad_s = Vec3::Zero();
-  Vec3 accel_bias_m_s2 = Vec3::Zero();
-  StateMat P0 = StateMat::Identity();
+  SensorEstimates estimates;
+  CovarianceMatrix P0 = CovarianceMatrix::Identity(kBaseStates, kBaseStates);
 };
 
-enum class MeasurementKind : int { kGnssPosition = 0, kGnssVelocity = 1, kMagnetometer = 2 };
-enum class UpdateStatus : int { kUsed = 1, kGated = 0, kStale = -1 };
+enum class MeasurementKind : int {
+  kGnssPosition = 0, kGnssVelocity = 1, kMagnetometer = 2, kMagHeading = 3, kMagMagnitude = 4
+};
+enum class UpdateStatus : int { kUsed = 1, kGated = 0, kStale = -1, kGatedMagnitude = 2, kGatedDip = 3 };
 
-/// What one measurement block did.
+/// What one measurement block did (a heading block fills row 0 of z and s_diag, NaN elsewhere).
 struct InnovationRecord {
   double t_s = 0.0;
   MeasurementKind kind = MeasurementKind::kGnssPosition;
@@ -50,105 +67,36 @@ struct InnovationRecord {
   double nis = 0.0;
 };
 
+template <class L>
 class Navigator {
  public:
+  using Layout = L;
+  using StateVec = typename L::Vec;
+  using StateMat = typename L::Mat;
   static constexpr int kQueueCapacity = 64;
-  static constexpr int kRecordCapacity = 2 * kQueueCapacity + 2;
+  static constexpr int kRecordCapacity = 2 * kQueueCapacity + 2;  // two records per measurement at most
 
-  Navigator(const FilterParams& params, const InitialState& init)
-      : params_(params), qc_(noise_densities(params.noise)) {
-    reset(init);
-  }
+  Navigator(const FilterParams& params, const InitialState& init);
 
-  void reset(const InitialState& init) {
-    t_s_ = init.t_s;
-    nav_ = init.nav;
-    nav_.q_nb.normalize();
-    gyro_bias_ = init.gyro_bias_rad_s;
-    accel_bias_ = init.accel_bias_m_s2;
-    P_ = init.P0;
-    prev_ = ImuIncrement{};
-    omega_ib_b_.setZero();
-    queue_size_ = 0;
-    num_records_ = 0;
-  }
+  void reset(const InitialState& init);
 
   /// IMU increments (raw, uncompensated) over (t, t_k]; var_att (rad^2) and var_vel ((m/s)^2)
   /// are the per-axis variance of an error in them that the noise model does not hold (§8).
   void push_imu(double t_k, const Vec3& dtheta_raw_b, const Vec3& dvel_raw_b, double var_att = 0.0,
-                double var_vel = 0.0) {
-    num_records_ = 0;
-    if (!std::isfinite(t_k) || !dtheta_raw_b.allFinite() || !dvel_raw_b.allFinite())
-      throw std::invalid_argument("push_imu: expected finite time and increments");
-    if (!(var_att >= 0.0) || !std::isfinite(var_att))
-      throw std::invalid_argument("push_imu: var_att: expected a finite variance >= 0");
-    if (!(var_vel >= 0.0) || !std::isfinite(var_vel))
-      throw std::invalid_argument("push_imu: var_vel: expected a finite variance >= 0");
-    if (!(t_k > t_s_))
-      throw std::invalid_argument("push_imu: time " + std::to_string(t_k) +
-                                  " does not come after the state time " + std::to_string(t_s_));
-    const double tol = params_.time_tolerance_s;
-    Vec3 dtheta_rem = dtheta_raw_b, dvel_rem = dvel_raw_b;
-    double var_att_rem = var_att, var_vel_rem = var_vel;
-    while (queue_size_ > 0 && queue_[0].t_s <= t_k + tol) {
-      const Pending p = queue_[0];
-      for (int i = 1; i < queue_size_; ++i) queue_[i - 1] = queue_[i];
-      --queue_size_;
-      if (t_k - p.t_s > tol) {
-        if (p.t_s - t_s_ > tol) {  // split the step at the measurement's time
-          const double lam = (p.t_s - t_s_) / (t_k - t_s_);
-          propagate(lam * dtheta_rem, lam * dvel_rem, lam * var_att_rem, lam * var_vel_rem, p.t_s - t_s_);
-          dtheta_rem *= 1.0 - lam;
-          dvel_rem *= 1.0 - lam;
-          var_att_rem *= 1.0 - lam;
-          var_vel_rem *= 1.0 - lam;
-          t_s_ = p.t_s;
-        }
-      } else if (t_k - t_s_ > tol) {  // within tol of t_k: finish the step, then apply
-        propagate(dtheta_rem, dvel_rem, var_att_rem, var_vel_rem, t_k - t_s_);
-        dtheta_rem.setZero();
-        dvel_rem.setZero();
-        var_att_rem = var_vel_rem = 0.0;
-        t_s_ = t_k;
-      }
-      apply(p);
-    }
-    if (t_k - t_s_ > tol) propagate(dtheta_rem, dvel_rem, var_att_rem, var_vel_rem, t_k - t_s_);
-    t_s_ = t_k;
-  }
+                double var_vel = 0.0);
 
-  void push_gnss(const GnssFix& fix) {
-    num_records_ = 0;
-    const bool vel_ok = fix.has_velocity() ? (fix.std_vel_m_s.array() > 0.0).all() : fix.vel_n.array().isNaN().all();
-    if (!std::isfinite(fix.t_s) || !std::isfinite(fix.lat_rad) || !std::isfinite(fix.lon_rad) ||
-        !std::isfinite(fix.height_m) || !(fix.std_ned_m.array() > 0.0).all() || !vel_ok)
-      throw std::invalid_argument(
-          "push_gnss: expected finite time and position, positive position 1-sigma, and either a finite "
-          "velocity with positive 1-sigma or an all-NaN velocity");
-    Pending p;
-    p.t_s = fix.t_s;
-    p.is_gnss = true;
-    p.gnss = fix;
-    push_measurement(p);
-  }
+  void push_gnss(const GnssFix& fix);
 
-  void push_mag(const MagSample& sample) {
-    num_records_ = 0;
-    if (!std::isfinite(sample.t_s) || !sample.field_b_T.allFinite() || !sample.model_n_T.allFinite())
-      throw std::invalid_argument("push_mag: expected finite time, measured field and model field");
-    if (!params_.use_mag) return;
-    Pending p;
-    p.t_s = sample.t_s;
-    p.is_gnss = false;
-    p.mag = sample;
-    push_measurement(p);
-  }
+  void push_mag(const MagSample& sample);
 
   double time_s() const { return t_s_; }
   const NavState& nav() const { return nav_; }
   const StateMat& covariance() const { return P_; }
-  const Vec3& gyro_bias_rad_s() const { return gyro_bias_; }
-  const Vec3& accel_bias_m_s2() const { return accel_bias_; }
+  const SensorEstimates& estimates() const { return est_; }
+  const Vec3& gyro_bias_rad_s() const { return est_.gyro_bias_rad_s; }
+  const Vec3& accel_bias_m_s2() const { return est_.accel_bias_m_s2; }
+  /// The magnetometer's fusion for the next sample: heading (true) or vector (§5a).
+  bool mag_heading_mode() const { return params_.mag.fusion == MagFusion::kHeading || mag_state_.heading; }
   const FilterParams& params() const { return params_; }
   int queued() const { return queue_size_; }
   /// The records left by the last push call.
@@ -161,124 +109,363 @@ class Navigator {
     bool is_gnss = true;
     GnssFix gnss;
     MagSample mag;
+    Pending() = default;
+    explicit Pending(const GnssFix& fix) : t_s(fix.t_s), is_gnss(true), gnss(fix) {}
+    explicit Pending(const MagSample& sample) : t_s(sample.t_s), is_gnss(false), mag(sample) {}
   };
 
-  void push_measurement(const Pending& p) {
-    const Vec3 kNotComputed = Vec3::Constant(NAN);
-    const double tol = params_.time_tolerance_s;
-    if (p.t_s < t_s_ - tol) {
-      if (p.is_gnss) {
-        add_record(p.t_s, MeasurementKind::kGnssPosition, UpdateStatus::kStale, kNotComputed, kNotComputed, NAN);
-        if (p.gnss.has_velocity())
-          add_record(p.t_s, MeasurementKind::kGnssVelocity, UpdateStatus::kStale, kNotComputed, kNotComputed, NAN);
-      } else {
-        add_record(p.t_s, MeasurementKind::kMagnetometer, UpdateStatus::kStale, kNotComputed, kNotComputed, NAN);
-      }
-      return;
-    }
-    if (p.t_s <= t_s_ + tol) {
-      apply(p);
-      return;
-    }
-    if (queue_size_ == kQueueCapacity)
-      throw std::runtime_error("measurement queue full: more than 64 measurements pushed ahead of the IMU");
-    int i = queue_size_;  // stable insertion by time
-    while (i > 0 && queue_[i - 1].t_s > p.t_s) {
-      queue_[i] = queue_[i - 1];
-      --i;
-    }
-    queue_[i] = p;
-    ++queue_size_;
+  /// The block a magnetometer sample would be fused as now (§5a): its record's kind.
+  MeasurementKind mag_kind(const MagSample& s) const {
+    if (!hard_iron_learned(s.model_n_T + est_.field_error_T)) return MeasurementKind::kMagMagnitude;
+    return mag_heading_mode() ? MeasurementKind::kMagHeading : MeasurementKind::kMagnetometer;
   }
 
-  /// Mechanize the raw increments over dt and propagate the covariance (§3, §4), with the
-  /// increment variance added to Q (§8).
-  void propagate(const Vec3& dtheta_raw_b, const Vec3& dvel_raw_b, double var_att, double var_vel, double dt) {
-    ImuIncrement cur;
-    cur.dtheta_b = dtheta_raw_b - gyro_bias_ * dt;
-    cur.dvel_b = dvel_raw_b - accel_bias_ * dt;
-    mechanize(nav_, cur, prev_, dt);
-    omega_ib_b_ = cur.dtheta_b / dt;
-    const Vec3 f_b = cur.dvel_b / dt;
-    error_model_jacobians(nav_, f_b, params_.noise, F_, G_);
-    // P = Phi P Phi^T + Qd (§4), computed in the cheapest equivalent form.
-    StateMat Q = process_noise(G_, qc_, dt);
-    Q.diagonal().segment<3>(kAtt).array() += var_att;
-    Q.diagonal().segment<3>(kVel).array() += var_vel;
-    if (params_.second_order_phi)
-      kalman_predict_trapezoidal(P_, transition_matrix(F_, dt, true), Q);
-    else
-      kalman_predict_first_order(P_, F_, dt, Q);
-    prev_ = cur;
+  void push_measurement(const Pending& p);
+
+  /// Compensate the raw increments (§3), mechanize over dt and propagate the covariance (§4), with
+  /// the increment variance added to Q (§8).
+  void propagate(const Vec3& dtheta_raw_b, const Vec3& dvel_raw_b, double var_att, double var_vel, double dt);
+
+  void apply(const Pending& p);
+
+  /// A magnetometer sample (§5a): compensate, check, choose the block, update.
+  void apply_mag(const MagSample& s);
+
+  /// The field-strength block of a sample at the current estimates (§5, §5a).
+  void apply_magnitude(const MagSample& s, UpdateStatus checks);
+
+  /// Step 0 of §5a: the sample goes into the hard-iron sphere fit, which sets the hard-iron block.
+  void learn_hard_iron(const MagSample& s, const Vec3& m_n_hat, bool magnitude_ok);
+
+  /// One block: statistics, gates (checks: the status of the checks made before, kUsed when
+  /// passed), sequential Joseph update, feedback (§6, §7).
+  /// Returns the block's status.
+  template <int M>
+  void apply_block(double t_s, MeasurementKind kind, const MeasurementBlock<M, L::kSize>& m, double nis_gate,
+                   UpdateStatus checks, const StateVec* gain_mask = nullptr) {
+    const InnovationStats<M> st = innovation_stats(P_, m);
+    UpdateStatus status = checks;
+    if (status == UpdateStatus::kUsed && nis_gate > 0.0 && st.nis > nis_gate) status = UpdateStatus::kGated;
+    Vec3 z = Vec3::Constant(NAN), s_diag = Vec3::Constant(NAN);
+    z.template head<M>() = m.z;
+    s_diag.template head<M>() = st.s_diag;
+    add_record(t_s, kind, status, z, s_diag, st.nis);
+    if (status == UpdateStatus::kUsed) update(m, gain_mask);
   }
 
-  void apply(const Pending& p) {
-    if (p.is_gnss) {
-      apply_block(p.t_s, MeasurementKind::kGnssPosition,
-                  gnss_position_block(nav_, params_.lever_arm_b_m, p.gnss), params_.gnss_pos_nis_gate, true);
-      if (p.gnss.has_velocity())
-        apply_block(p.t_s, MeasurementKind::kGnssVelocity,
-                    gnss_velocity_block(nav_, params_.lever_arm_b_m, omega_ib_b_, p.gnss),
-                    params_.gnss_vel_nis_gate, true);
+  /// Whether the hard iron's 1-sigma in the horizontal plane is down to mag.learned_fraction of the
+  /// horizontal field (always, without the block): until then the 3-axis model is too far from
+  /// linear in the heading for the attitude to learn from it (§5a).
+  bool hard_iron_learned(const Vec3& m_n_hat) const {
+    if constexpr (L::kHasMagBias) {
+      constexpr int b = at<L::kMagBias>();
+      const Mat3 C_nb = nav_.q_nb.toRotationMatrix();
+      const Eigen::Matrix2d P_h = (C_nb * P_.template block<3, 3>(b, b) * C_nb.transpose()).template topLeftCorner<2, 2>();
+      const double sd = std::sqrt(std::max(Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(P_h).eigenvalues()(1), 0.0));
+      return sd <= params_.mag.learned_fraction * std::hypot(m_n_hat.x(), m_n_hat.y());
     } else {
-      apply_block(p.t_s, MeasurementKind::kMagnetometer, magnetometer_block(nav_, params_.mag_white_T, p.mag),
-                  params_.mag_nis_gate, magnetometer_gate_passes(p.mag, params_.mag_gate_fraction));
+      return true;
     }
   }
 
-  /// One block: statistics, gates, sequential Joseph update, feedback (§6, §7).
-  void apply_block(double t_s, MeasurementKind kind, const MeasurementBlock<3>& m, double nis_gate,
-                   bool passes_other_gates) {
-    const InnovationStats<3> st = innovation_stats(P_, m);
-    const bool used = passes_other_gates && !(nis_gate > 0.0 && st.nis > nis_gate);
-    add_record(t_s, kind, used ? UpdateStatus::kUsed : UpdateStatus::kGated, m.z, st.s_diag, st.nis);
-    if (!used) return;
+  /// Joseph update by a block and feedback (§6, §7).
+  template <int M>
+  void update(const MeasurementBlock<M, L::kSize>& m, const StateVec* gain_mask) {
     StateVec x = StateVec::Zero();
-    kalman_update(x, P_, m);
+    kalman_update(x, P_, m, gain_mask);
     feedback(x);
   }
 
-  /// Closed loop: correct the navigation state and the bias estimates, reset x (§7).
-  void feedback(const StateVec& x) {
-    const double rm = meridian_radius_m(nav_.lat_rad) + nav_.height_m;
-    const double rn = prime_vertical_radius_m(nav_.lat_rad) + nav_.height_m;
-    const double cos_lat = std::cos(nav_.lat_rad);
-    nav_.lat_rad -= x(kPos) / rm;
-    nav_.lon_rad -= x(kPos + 1) / (rn * cos_lat);
-    nav_.height_m += x(kPos + 2);
-    nav_.vel_n -= x.segment<3>(kVel);
-    nav_.q_nb = (quat_from_rotvec(x.segment<3>(kAtt)) * nav_.q_nb).normalized();
-    gyro_bias_ += x.segment<3>(kGyroBias);
-    accel_bias_ += x.segment<3>(kAccelBias);
-  }
+  /// Closed loop: correct the navigation state and every estimate, reset x (§7).
+  void feedback(const StateVec& x);
 
   void add_record(double t_s, MeasurementKind kind, UpdateStatus status, const Vec3& z, const Vec3& s_diag,
-                  double nis) {
-    if (num_records_ == kRecordCapacity) throw std::runtime_error("innovation record buffer full");
-    InnovationRecord& r = records_[num_records_++];
-    r.t_s = t_s;
-    r.kind = kind;
-    r.status = status;
-    r.z = z;
-    r.s_diag = s_diag;
-    r.nis = nis;
-  }
+                  double nis);
 
   FilterParams params_;
-  NoiseDensityVec qc_;
+  typename L::NoiseVec qc_;
   double t_s_ = 0.0;
   NavState nav_;
-  Vec3 gyro_bias_ = Vec3::Zero();
-  Vec3 accel_bias_ = Vec3::Zero();
+  SensorEstimates est_;
   StateMat P_ = StateMat::Identity();
   StateMat F_ = StateMat::Zero();
-  NoiseInputMat G_ = NoiseInputMat::Zero();
+  typename L::NoiseInput G_ = L::NoiseInput::Zero();
   ImuIncrement prev_;
   Vec3 omega_ib_b_ = Vec3::Zero();
+  MagFusionState mag_state_;
   std::array<Pending, kQueueCapacity> queue_{};
   int queue_size_ = 0;
   std::array<InnovationRecord, kRecordCapacity> records_{};
   int num_records_ = 0;
 };
+
+template <class L>
+Navigator<L>::Navigator(const FilterParams& params, const InitialState& init)
+    : params_(params), qc_(noise_densities<L>(params.noise, params.mag.errors)) {
+  reset(init);
+}
+
+template <class L>
+void Navigator<L>::reset(const InitialState& init) {
+  if (init.P0.rows() != L::kSize || init.P0.cols() != L::kSize)
+    throw std::invalid_argument("P0: expected " + std::to_string(L::kSize) + "x" + std::to_string(L::kSize) +
+                                " for this state layout, got " + std::to_string(init.P0.rows()) + "x" +
+                                std::to_string(init.P0.cols()));
+  t_s_ = init.t_s;
+  nav_ = init.nav;
+  nav_.q_nb.normalize();
+  est_ = SensorEstimates{};
+  est_.gyro_bias_rad_s = init.estimates.gyro_bias_rad_s;
+  est_.accel_bias_m_s2 = init.estimates.accel_bias_m_s2;
+  if constexpr (L::kHasMagBias) est_.mag_bias_T = init.estimates.mag_bias_T;
+  if constexpr (L::kHasFieldError) est_.field_error_T = init.estimates.field_error_T;
+  if constexpr (L::kHasScaleFactors) {
+    est_.gyro_scale = init.estimates.gyro_scale;
+    est_.accel_scale = init.estimates.accel_scale;
+  }
+  P_ = init.P0;
+  prev_ = ImuIncrement{};
+  omega_ib_b_.setZero();
+  mag_state_ = MagFusionState{};
+  mag_state_.t_prev_s = init.t_s;
+  queue_size_ = 0;
+  num_records_ = 0;
+}
+
+template <class L>
+void Navigator<L>::push_imu(double t_k, const Vec3& dtheta_raw_b, const Vec3& dvel_raw_b, double var_att,
+                            double var_vel) {
+  num_records_ = 0;
+  if (!std::isfinite(t_k) || !dtheta_raw_b.allFinite() || !dvel_raw_b.allFinite())
+    throw std::invalid_argument("push_imu: expected finite time and increments");
+  if (!(var_att >= 0.0) || !std::isfinite(var_att))
+    throw std::invalid_argument("push_imu: var_att: expected a finite variance >= 0");
+  if (!(var_vel >= 0.0) || !std::isfinite(var_vel))
+    throw std::invalid_argument("push_imu: var_vel: expected a finite variance >= 0");
+  if (!(t_k > t_s_))
+    throw std::invalid_argument("push_imu: time " + std::to_string(t_k) +
+                                " does not come after the state time " + std::to_string(t_s_));
+  const double tol = params_.time_tolerance_s;
+  Vec3 dtheta_rem = dtheta_raw_b, dvel_rem = dvel_raw_b;
+  double var_att_rem = var_att, var_vel_rem = var_vel;
+  while (queue_size_ > 0 && queue_[0].t_s <= t_k + tol) {
+    const Pending p = queue_[0];
+    for (int i = 1; i < queue_size_; ++i) queue_[i - 1] = queue_[i];
+    --queue_size_;
+    if (t_k - p.t_s > tol) {
+      if (p.t_s - t_s_ > tol) {  // split the step at the measurement's time
+        const double lam = (p.t_s - t_s_) / (t_k - t_s_);
+        propagate(lam * dtheta_rem, lam * dvel_rem, lam * var_att_rem, lam * var_vel_rem, p.t_s - t_s_);
+        dtheta_rem *= 1.0 - lam;
+        dvel_rem *= 1.0 - lam;
+        var_att_rem *= 1.0 - lam;
+        var_vel_rem *= 1.0 - lam;
+        t_s_ = p.t_s;
+      }
+    } else if (t_k - t_s_ > tol) {  // within tol of t_k: finish the step, then apply
+      propagate(dtheta_rem, dvel_rem, var_att_rem, var_vel_rem, t_k - t_s_);
+      dtheta_rem.setZero();
+      dvel_rem.setZero();
+      var_att_rem = var_vel_rem = 0.0;
+      t_s_ = t_k;
+    }
+    apply(p);
+  }
+  if (t_k - t_s_ > tol) propagate(dtheta_rem, dvel_rem, var_att_rem, var_vel_rem, t_k - t_s_);
+  t_s_ = t_k;
+}
+
+template <class L>
+void Navigator<L>::push_gnss(const GnssFix& fix) {
+  num_records_ = 0;
+  const bool vel_ok = fix.has_velocity() ? (fix.std_vel_m_s.array() > 0.0).all() : fix.vel_n.array().isNaN().all();
+  if (!std::isfinite(fix.t_s) || !std::isfinite(fix.lat_rad) || !std::isfinite(fix.lon_rad) ||
+      !std::isfinite(fix.height_m) || !(fix.std_ned_m.array() > 0.0).all() || !vel_ok)
+    throw std::invalid_argument(
+        "push_gnss: expected finite time and position, positive position 1-sigma, and either a finite "
+        "velocity with positive 1-sigma or an all-NaN velocity");
+  push_measurement(Pending(fix));
+}
+
+template <class L>
+void Navigator<L>::push_mag(const MagSample& sample) {
+  num_records_ = 0;
+  if (!std::isfinite(sample.t_s) || !sample.field_b_T.allFinite() || !sample.model_n_T.allFinite())
+    throw std::invalid_argument("push_mag: expected finite time, measured field and model field");
+  if (!params_.mag.use) return;
+  push_measurement(Pending(sample));
+}
+
+template <class L>
+void Navigator<L>::push_measurement(const Pending& p) {
+  const Vec3 kNotComputed = Vec3::Constant(NAN);
+  const double tol = params_.time_tolerance_s;
+  if (p.t_s < t_s_ - tol) {
+    if (p.is_gnss) {
+      add_record(p.t_s, MeasurementKind::kGnssPosition, UpdateStatus::kStale, kNotComputed, kNotComputed, NAN);
+      if (p.gnss.has_velocity())
+        add_record(p.t_s, MeasurementKind::kGnssVelocity, UpdateStatus::kStale, kNotComputed, kNotComputed, NAN);
+    } else {
+      add_record(p.t_s, mag_kind(p.mag), UpdateStatus::kStale, kNotComputed, kNotComputed, NAN);
+    }
+    return;
+  }
+  if (p.t_s <= t_s_ + tol) {
+    apply(p);
+    return;
+  }
+  if (queue_size_ == kQueueCapacity)
+    throw std::runtime_error("measurement queue full: more than 64 measurements pushed ahead of the IMU");
+  int i = queue_size_;  // stable insertion by time
+  while (i > 0 && queue_[i - 1].t_s > p.t_s) {
+    queue_[i] = queue_[i - 1];
+    --i;
+  }
+  queue_[i] = p;
+  ++queue_size_;
+}
+
+template <class L>
+void Navigator<L>::propagate(const Vec3& dtheta_raw_b, const Vec3& dvel_raw_b, double var_att, double var_vel,
+                             double dt) {
+  ImuIncrement cur;
+  cur.dtheta_b = dtheta_raw_b - est_.gyro_bias_rad_s * dt;
+  cur.dvel_b = dvel_raw_b - est_.accel_bias_m_s2 * dt;
+  if constexpr (L::kHasScaleFactors) {
+    cur.dtheta_b = cur.dtheta_b.cwiseQuotient(Vec3::Ones() + est_.gyro_scale);
+    cur.dvel_b = cur.dvel_b.cwiseQuotient(Vec3::Ones() + est_.accel_scale);
+  }
+  mechanize(nav_, cur, prev_, dt);
+  omega_ib_b_ = cur.dtheta_b / dt;
+  const Vec3 f_b = cur.dvel_b / dt;
+  error_model_jacobians<L>(nav_, f_b, omega_ib_b_, params_.noise, params_.mag.errors, F_, G_);
+  // P = Phi P Phi^T + Qd (§4), computed in the cheapest equivalent form.
+  StateMat Q = process_noise(G_, qc_, dt);
+  Q.diagonal().template segment<3>(L::kAtt).array() += var_att;
+  Q.diagonal().template segment<3>(L::kVel).array() += var_vel;
+  if (params_.second_order_phi)
+    kalman_predict_trapezoidal(P_, transition_matrix(F_, dt, true), Q);
+  else
+    kalman_predict_first_order(P_, F_, dt, Q);
+  prev_ = cur;
+}
+
+template <class L>
+void Navigator<L>::apply(const Pending& p) {
+  if (p.is_gnss) {
+    apply_block(p.t_s, MeasurementKind::kGnssPosition, gnss_position_block<L>(nav_, params_.lever_arm_b_m, p.gnss),
+                params_.gnss_pos_nis_gate, UpdateStatus::kUsed);
+    if (p.gnss.has_velocity())
+      apply_block(p.t_s, MeasurementKind::kGnssVelocity,
+                  gnss_velocity_block<L>(nav_, params_.lever_arm_b_m, omega_ib_b_, p.gnss),
+                  params_.gnss_vel_nis_gate, UpdateStatus::kUsed);
+  } else {
+    apply_mag(p.mag);
+  }
+}
+
+template <class L>
+void Navigator<L>::apply_mag(const MagSample& s) {
+  const MagnetometerParams& mp = params_.mag;
+  const Vec3 m_used_b = s.field_b_T - est_.mag_bias_T;
+  const Vec3 m_n_hat = s.model_n_T + est_.field_error_T;
+  const bool magnitude_ok = magnitude_check_passes<L>(P_, m_used_b, m_n_hat, mp.gate_fraction);
+  if (!hard_iron_learned(m_n_hat)) {  // the field strength alone until the hard iron is known (§5a)
+    learn_hard_iron(s, m_n_hat, magnitude_ok);
+    mag_state_.t_prev_s = s.t_s;
+    return;
+  }
+  mag_state_.learning = false;
+  const bool dip_ok = dip_check_passes(nav_.q_nb * m_used_b, m_n_hat, mp.dip_gate_rad);
+  const UpdateStatus checks = !magnitude_ok ? UpdateStatus::kGatedMagnitude
+                              : !dip_ok     ? UpdateStatus::kGatedDip
+                                            : UpdateStatus::kUsed;
+  const auto vector = magnetometer_block<L>(nav_, m_used_b, m_n_hat, mp.white_T);
+  if (mp.fusion == MagFusion::kAuto && checks == UpdateStatus::kUsed)
+    update_auto_mode(mag_state_, s.t_s, innovation_stats(P_, vector).nis, mp);
+  if (!mag_heading_mode()) {
+    apply_block(s.t_s, MeasurementKind::kMagnetometer, vector, mp.nis_gate, checks);
+    return;
+  }
+  const StateVec tilt_held = heading_gain_mask<L>();
+  apply_block(s.t_s, MeasurementKind::kMagHeading,
+              magnetometer_heading_block<L>(nav_, m_used_b, m_n_hat, mp.white_T, mp.errors.field_sigma_T),
+              mp.heading_nis_gate, checks, &tilt_held);
+  // In heading mode the magnetometer blocks go on learning from the field strength (§5a).
+  if constexpr (L::kHasMagBias || L::kHasFieldError) apply_magnitude(s, checks);
+}
+
+template <class L>
+void Navigator<L>::learn_hard_iron(const MagSample& s, const Vec3& m_n_hat, bool magnitude_ok) {
+  if constexpr (L::kHasMagBias) {
+    constexpr int b = at<L::kMagBias>();
+    const double white = params_.mag.white_T;
+    const auto m = magnetometer_magnitude_block<L>(s.field_b_T - est_.mag_bias_T, m_n_hat, white, P_);
+    const InnovationStats<1> st = innovation_stats(P_, m);
+    add_record(s.t_s, MeasurementKind::kMagMagnitude, magnitude_ok ? UpdateStatus::kUsed : UpdateStatus::kGatedMagnitude,
+               Vec3(m.z(0), NAN, NAN), Vec3(st.s_diag(0), NAN, NAN), st.nis);
+    if (!magnitude_ok) return;
+    const double field = m_n_hat.norm();
+    if (!mag_state_.learning)
+      start_hard_iron_fit(mag_state_, est_.mag_bias_T, P_.template block<3, 3>(b, b), field);
+    Vec3 b_hat;
+    Mat3 P_b;
+    if (!bin_hard_iron_sample(mag_state_, s.field_b_T, field, white, b_hat, P_b)) return;
+    est_.mag_bias_T = b_hat;
+    P_.template middleRows<3>(b).setZero();
+    P_.template middleCols<3>(b).setZero();
+    P_.template block<3, 3>(b, b) = P_b;
+  }
+}
+
+template <class L>
+void Navigator<L>::apply_magnitude(const MagSample& s, UpdateStatus checks) {
+  const Vec3 m_used_b = s.field_b_T - est_.mag_bias_T;
+  const Vec3 m_n_hat = s.model_n_T + est_.field_error_T;
+  apply_block(s.t_s, MeasurementKind::kMagMagnitude,
+              magnetometer_magnitude_block<L>(m_used_b, m_n_hat, params_.mag.white_T, P_), params_.mag.heading_nis_gate,
+              checks);
+}
+
+template <class L>
+void Navigator<L>::feedback(const StateVec& x) {
+  const double rm = meridian_radius_m(nav_.lat_rad) + nav_.height_m;
+  const double rn = prime_vertical_radius_m(nav_.lat_rad) + nav_.height_m;
+  const double cos_lat = std::cos(nav_.lat_rad);
+  nav_.lat_rad -= x(L::kPos) / rm;
+  nav_.lon_rad -= x(L::kPos + 1) / (rn * cos_lat);
+  nav_.height_m += x(L::kPos + 2);
+  nav_.vel_n -= x.template segment<3>(L::kVel);
+  nav_.q_nb = (quat_from_rotvec(x.template segment<3>(L::kAtt)) * nav_.q_nb).normalized();
+  est_.gyro_bias_rad_s += x.template segment<3>(L::kGyroBias);
+  est_.accel_bias_m_s2 += x.template segment<3>(L::kAccelBias);
+  if constexpr (L::kHasMagBias) est_.mag_bias_T += x.template segment<3>(at<L::kMagBias>());
+  if constexpr (L::kHasFieldError) est_.field_error_T += x.template segment<3>(at<L::kFieldError>());
+  if constexpr (L::kHasScaleFactors) {
+    est_.gyro_scale += x.template segment<3>(at<L::kGyroScale>());
+    est_.accel_scale += x.template segment<3>(at<L::kAccelScale>());
+  }
+}
+
+template <class L>
+void Navigator<L>::add_record(double t_s, MeasurementKind kind, UpdateStatus status, const Vec3& z,
+                              const Vec3& s_diag, double nis) {
+  if (num_records_ == kRecordCapacity) throw std::runtime_error("innovation record buffer full");
+  InnovationRecord& r = records_[num_records_++];
+  r.t_s = t_s;
+  r.kind = kind;
+  r.status = status;
+  r.z = z;
+  r.s_diag = s_diag;
+  r.nis = nis;
+}
+
+// The library compiles each layout's navigator once (cpp/src/navigator_instance.cpp.in); users
+// of the header link to those instead of compiling their own.
+#ifndef INSFUSION_INSTANTIATING_NAVIGATOR
+#define INSFUSION_EXTERN_NAVIGATOR(mb, fe, sf) extern template class Navigator<StateLayout<mb, fe, sf>>;
+INSFUSION_FOR_EACH_LAYOUT(INSFUSION_EXTERN_NAVIGATOR)
+#undef INSFUSION_EXTERN_NAVIGATOR
+#endif
 
 }  // namespace insfusion

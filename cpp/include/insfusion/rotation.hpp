@@ -1,6 +1,6 @@
 // Rotations: Hamilton quaternion q_nb (scalar first) rotating body vectors into NED,
 // DCM C_nb, ZYX Euler angles (C_nb = Rz(yaw) Ry(pitch) Rx(roll)), rotation vectors and
-// skew matrices (docs/algorithm.md §2).
+// skew matrices, azimuth and dip of NED vectors (docs/algorithm.md §2, §5).
 #pragma once
 
 #include <Eigen/Core>
@@ -62,5 +62,17 @@ inline Mat3 dcm_from_euler(const Vec3& rpy) {
 }
 
 inline Quat quat_from_euler(const Vec3& rpy) { return Quat(dcm_from_euler(rpy)).normalized(); }
+
+/// An angle wrapped to (-pi, pi].
+inline double wrap_pi(double a) {
+  const double w = std::remainder(a, 2.0 * M_PI);
+  return w <= -M_PI ? w + 2.0 * M_PI : w;
+}
+
+/// Azimuth of a NED vector from north, clockwise: atan2(E, N).
+inline double azimuth_rad(const Vec3& v_n) { return std::atan2(v_n.y(), v_n.x()); }
+
+/// Dip (inclination) of a NED vector below the horizontal: atan2(D, |horizontal|).
+inline double dip_rad(const Vec3& v_n) { return std::atan2(v_n.z(), std::hypot(v_n.x(), v_n.y())); }
 
 }  // namespace insfusion

@@ -28,7 +28,7 @@ int main() {
   InitialState init;
   init.nav.lat_rad = lat;
   BatchInputs in{imu.data(), std::size_t(n), gnss.data(), gnss.size() / kGnssCols, nullptr, 0};
-  std::vector<double> nav(n * kNavCols), sd(n * kStdCols), cov(n * kCovBlockCols), bias(n * kBiasCols),
+  std::vector<double> nav(n * kNavCols), sd(n * kBaseStates), cov(n * kCovBlockCols), bias(n * kBiasCols),
       innov(innovation_capacity(in) * kInnovationCols);
   BatchOutputs out{nav.data(), sd.data(), cov.data(), bias.data(), innov.data(), 0};
   run_batch(params, init, in, out);
