@@ -35,12 +35,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from insfusion.params import (KIND_GNSS_POSITION, KIND_GNSS_VELOCITY, KIND_MAG, STATUS_GATED,
-                              STATUS_STALE, STATUS_USED, FilterParams, InitialState)
+from insfusion.params import (KIND_GNSS_POSITION, KIND_GNSS_VELOCITY, KIND_MAG, KIND_MAG_HEADING,
+                              KIND_MAG_MAGNITUDE, MAG_FUSION_AUTO, MAG_FUSION_HEADING, STATUS_GATED,
+                              STATUS_GATED_DIP, STATUS_GATED_MAGNITUDE, STATUS_STALE, STATUS_USED,
+                              FilterParams, InitialState)
 from insfusion.reference import earth as ref_earth
 from insfusion.reference import error_model as ref_em
 from insfusion.reference import kalman as ref_kalman
+from insfusion.reference import magnetometer as ref_mag
 from insfusion.reference import measurements as ref_meas
+from insfusion.reference.layout import ALL_LAYOUTS, LAYOUT_15, layout_of
 from insfusion.reference import rotation as ref_rot
 from insfusion.reference import Navigator as RefNavigator
 from insfusion.reference import run_batch as ref_run_batch
@@ -318,13 +322,36 @@ def test_mechanize(case):
     assert not np.allclose(ref.q_nb, case.q_nb, rtol=0, atol=1e-6)
 
 
+def _with_layout(params: FilterParams, layout) -> FilterParams:
+    """params with the layout's flags, and a nonzero Gauss-Markov model for every optional block."""
+    return dataclasses.replace(params, mag_bias_states=layout.mag_bias_states,
+                               field_error_states=layout.field_error_states,
+                               scale_factor_states=layout.scale_factor_states, gyro_scale_sigma=3e-4,
+                               accel_scale_sigma=5e-4, scale_time_s=2700.0, mag_bias_time_s=4e4,
+                               field_error_time_s=900.0)
+
+
+LAYOUT_IDS = ["n%d%s%s%s" % (l.n, "_mb" * l.mag_bias_states, "_fe" * l.field_error_states,
+                             "_sf" * l.scale_factor_states) for l in ALL_LAYOUTS]
+layout_param = pytest.mark.parametrize("layout", ALL_LAYOUTS, ids=LAYOUT_IDS)
+
+
 @case_param
-def test_error_model_jacobians(case):
-    F, G = core.error_model_jacobians(*case.core_state(), case.f_b, FUNC_PARAMS)
-    F_ref = ref_em.system_matrix(case.lat, case.h, case.v_n, case.C_nb, case.f_b,
-                                 FUNC_PARAMS.gyro_markov_time_s, FUNC_PARAMS.accel_markov_time_s)
+@layout_param
+def test_error_model_jacobians(case, layout):
+    params = _with_layout(FUNC_PARAMS, layout)
+    F, G = core.error_model_jacobians(*case.core_state(), case.f_b, case.omega_ib_b, params)
+    F_ref = ref_em.system_matrix_for(params, layout, case.lat, case.h, case.v_n, case.C_nb, case.f_b,
+                                     case.omega_ib_b)
     check_blocks("error_model.F", F, F_ref, FUNC_RTOL)
-    check_blocks("error_model.G", G, ref_em.noise_input_matrix(case.C_nb), FUNC_RTOL)
+    check_blocks("error_model.G", G, ref_em.noise_input_matrix(case.C_nb, layout), FUNC_RTOL)
+
+
+def test_layouts_agree():
+    """Both engines lay every flag combination out the same way (docs/algorithm.md §0.1)."""
+    for layout in ALL_LAYOUTS:
+        c = core.layout(_with_layout(FilterParams(), layout))
+        assert c == {"size": layout.n, **{name: layout.offset(name) for name in layout.blocks}}
 
 
 @pytest.mark.parametrize("params", [
@@ -334,9 +361,11 @@ def test_error_model_jacobians(case):
                  accel_markov_sigma_m_s2=5e-4, accel_markov_time_s=1800.0),
     FilterParams(),
 ], ids=["consumer", "tactical", "defaults"])
-def test_noise_densities(params):
+@layout_param
+def test_noise_densities(params, layout):
+    params = _with_layout(params, layout)
     check("error_model.noise_densities", core.noise_densities(params),
-          np.diag(ref_em.noise_density(params)), FUNC_RTOL)
+          np.diag(ref_em.noise_density(params, layout)), FUNC_RTOL)
 
 
 @case_param
@@ -349,22 +378,25 @@ def test_transition_matrix(case, second_order):
 
 
 @case_param
-def test_discrete_process_noise(case):
-    F = ref_em.system_matrix(case.lat, case.h, case.v_n, case.C_nb, case.f_b, 500.0, 300.0)
+@pytest.mark.parametrize("layout", [LAYOUT_15, ALL_LAYOUTS[-1]], ids=["n15", "n27"])
+def test_discrete_process_noise(case, layout):
+    params = _with_layout(FUNC_PARAMS, layout)
+    F = ref_em.system_matrix_for(params, layout, case.lat, case.h, case.v_n, case.C_nb, case.f_b, case.omega_ib_b)
     Phi = ref_em.transition_matrix(F, case.dt, True)
-    G = ref_em.noise_input_matrix(case.C_nb)
-    Qc = ref_em.noise_density(FUNC_PARAMS)
+    G = ref_em.noise_input_matrix(case.C_nb, layout)
+    Qc = ref_em.noise_density(params, layout)
     check_covariance("error_model.discrete_process_noise",
                      core.discrete_process_noise(Phi, G, np.diag(Qc), case.dt),
                      ref_em.discrete_noise(Phi, G, Qc, case.dt), FUNC_RTOL)
 
 
 @case_param
-def test_gnss_position_block(case):
+@layout_param
+def test_gnss_position_block(case, layout):
     z, H, r = core.gnss_position_block(*case.core_state(), case.lever_b, case.fix_lat, case.fix_lon,
-                                       case.fix_h, case.std_pos)
+                                       case.fix_h, case.std_pos, _with_layout(FUNC_PARAMS, layout))
     z_ref, H_ref, R_ref = ref_meas.gnss_position(case.nav, case.lever_b, case.fix_lat, case.fix_lon,
-                                                 case.fix_h, case.std_pos)
+                                                 case.fix_h, case.std_pos, layout)
     # z is a difference of positions plus the lever arm: scaled by the larger of the two
     check("measurements.gnss_position.z", z, z_ref, FUNC_RTOL,
           scale=max(np.abs(z_ref).max(), np.linalg.norm(case.lever_b)))
@@ -373,11 +405,12 @@ def test_gnss_position_block(case):
 
 
 @case_param
-def test_gnss_velocity_block(case):
+@layout_param
+def test_gnss_velocity_block(case, layout):
     z, H, r = core.gnss_velocity_block(*case.core_state(), case.lever_b, case.omega_ib_b,
-                                       case.fix_v_n, case.std_vel)
+                                       case.fix_v_n, case.std_vel, _with_layout(FUNC_PARAMS, layout))
     z_ref, H_ref, R_ref = ref_meas.gnss_velocity(case.nav, case.lever_b, case.omega_ib_b,
-                                                 case.fix_v_n, case.std_vel)
+                                                 case.fix_v_n, case.std_vel, layout)
     lever_rate = np.linalg.norm(case.omega_ib_b) * np.linalg.norm(case.lever_b)
     check("measurements.gnss_velocity.z", z, z_ref, FUNC_RTOL,
           scale=max(np.abs(z_ref).max(), np.abs(case.v_n).max(), lever_rate))
@@ -386,27 +419,75 @@ def test_gnss_velocity_block(case):
 
 
 @case_param
-def test_magnetometer_block(case):
-    sigma = 0.3e-6
-    z, H, r = core.magnetometer_block(*case.core_state(), sigma, case.m_b, case.m_n)
-    z_ref, H_ref, R_ref = ref_meas.magnetometer(case.nav, case.m_b, case.m_n, sigma)
+@layout_param
+def test_magnetometer_block(case, layout):
+    params = dataclasses.replace(_with_layout(FUNC_PARAMS, layout), mag_white_T=0.3e-6)
+    z, H, r = core.magnetometer_block(*case.core_state(), case.m_b, case.m_n, params)
+    z_ref, H_ref, R_ref = ref_meas.magnetometer_vector(case.nav, case.m_b, case.m_n, params.mag_white_T, layout)
     # z = C_bn m_n - m_b is a difference of nearly equal fields: scaled by the field
     check("measurements.magnetometer.z", z, z_ref, FUNC_RTOL, scale=np.linalg.norm(case.m_n))
     check_blocks("measurements.magnetometer.H", H, H_ref, FUNC_RTOL)
     check("measurements.magnetometer.r", r, np.diag(R_ref), FUNC_RTOL)
 
 
-def _covariance(rng) -> np.ndarray:
-    """A correlated, physically scaled 15x15 covariance (m, m/s, rad, rad/s, m/s^2)."""
+@case_param
+@layout_param
+def test_magnetometer_heading_block(case, layout):
+    params = dataclasses.replace(_with_layout(FUNC_PARAMS, layout), mag_white_T=0.3e-6)
+    z, H, r = core.magnetometer_heading_block(*case.core_state(), case.m_b, case.m_n, params)
+    z_ref, H_ref, R_ref = ref_meas.magnetometer_heading(case.nav, case.m_b, case.m_n, params.mag_white_T,
+                                                        params.field_error_sigma_T, layout)
+    check("measurements.magnetometer_heading.z", z, z_ref, FUNC_RTOL, scale=np.pi)
+    for name, cols in (("att", slice(6, 9)), *((b, layout[b]) for b in ("mag_bias", "field_error") if layout.has(b))):
+        check(f"measurements.magnetometer_heading.H.{name}", H[:, cols], H_ref[:, cols], FUNC_RTOL)
+    assert np.count_nonzero(H) == np.count_nonzero(H_ref)
+    check("measurements.magnetometer_heading.r", r, np.diag(R_ref), FUNC_RTOL)
+
+
+@case_param
+@layout_param
+def test_magnetometer_magnitude_block(case, layout):
+    """With the norms' second-order terms on a covariance of microtesla (§5)."""
+    case_index = next(i for i, c in enumerate(CASES) if c is case)
+    P = _covariance(np.random.default_rng([11, case_index]), layout.n)
+    params = dataclasses.replace(_with_layout(FUNC_PARAMS, layout), mag_white_T=0.3e-6)
+    z, H, r = core.magnetometer_magnitude_block(case.m_b, case.m_n, P, params)
+    z_ref, H_ref, R_ref = ref_meas.magnetometer_field_strength(case.m_b, case.m_n, params.mag_white_T, layout, P)
+    check("measurements.magnetometer_magnitude.z", z, z_ref, FUNC_RTOL, scale=np.linalg.norm(case.m_n))
+    check("measurements.magnetometer_magnitude.H", H, H_ref, FUNC_RTOL, scale=1.0)
+    check("measurements.magnetometer_magnitude.r", r, np.diag(R_ref), FUNC_RTOL)
+
+
+@case_param
+@layout_param
+def test_magnetometer_checks(case, layout):
+    """The magnitude check with its 3-sigma widening (§5a.1) near its edge, and the dip check."""
+    case_index = next(i for i, c in enumerate(CASES) if c is case)
+    rng = np.random.default_rng([7, case_index])
+    P = _covariance(rng, layout.n)
+    params = _with_layout(dataclasses.replace(FUNC_PARAMS, mag_gate_fraction=0.10), layout)
+    mc = ref_mag.magnitude_check(case.m_b, case.m_n, P, layout, 0.10)
+    for shrink in (1.0, 0.9 - mc.sd_T / np.linalg.norm(case.m_n) * 3.0 - 1e-9, 0.85):
+        m_b = case.m_b * shrink
+        expected = ref_mag.magnitude_check(m_b, case.m_n, P, layout, 0.10).passes
+        assert core.magnitude_check_passes(P, m_b, case.m_n, params) == expected
+    u_n = case.C_nb @ case.m_b
+    for gate in (0.0, 0.01, 0.2):
+        assert core.dip_check_passes(u_n, case.m_n, gate) == ref_mag.dip_check(u_n, case.m_n, gate)
+
+
+def _covariance(rng, n: int = 15) -> np.ndarray:
+    """A correlated, physically scaled n x n covariance (m, m/s, rad, rad/s, m/s^2, then the
+    optional blocks: T for the magnetometer ones, 1 for the scale factors)."""
     sig = np.array([3.0, 3.0, 5.0, 0.2, 0.2, 0.3, 0.01, 0.01, 0.05, 2e-4, 2e-4, 2e-4,
-                    0.05, 0.05, 0.05])
-    A = rng.standard_normal((15, 15))
-    corr = A @ A.T + 5.0 * np.eye(15)
+                    0.05, 0.05, 0.05] + [2e-6] * (n - 15))
+    A = rng.standard_normal((n, n))
+    corr = A @ A.T + 5.0 * np.eye(n)
     d = np.sqrt(np.diag(corr))
     return (corr / np.outer(d, d)) * np.outer(sig, sig)
 
 
-KALMAN_KINDS = ("gnss_position", "gnss_velocity", "magnetometer")
+KALMAN_KINDS = ("gnss_position", "gnss_velocity", "magnetometer", "magnetometer_heading")
 
 
 @case_param
@@ -421,11 +502,16 @@ def test_kalman_update(case, kind):
     elif kind == "gnss_velocity":
         z, H, R = ref_meas.gnss_velocity(case.nav, case.lever_b, case.omega_ib_b, case.fix_v_n,
                                          case.std_vel)
-    else:
+    elif kind == "magnetometer":
         z, H, R = ref_meas.magnetometer(case.nav, case.m_b, case.m_n, 0.3e-6)
-    x, P_new, nis = core.kalman_update(np.zeros(15), P, z, H, np.diag(R))
+    else:   # one row, the gain held at zero on the tilt (§5, §6)
+        z, H, R = ref_meas.magnetometer_heading(case.nav, case.m_b, case.m_n, 0.3e-6, np.full(3, 1e-7))
+    mask = np.ones(15)
+    if kind == "magnetometer_heading":
+        mask[6:8] = 0.0
+    x, P_new, nis = core.kalman_update(np.zeros(15), P, z, H, np.diag(R), mask)
     S_ref, nis_ref = ref_kalman.innovation_statistics(P, z, H, R)
-    x_ref, P_ref = ref_kalman.sequential_update(P, z, H, R)
+    x_ref, P_ref = ref_kalman.sequential_update(P, z, H, R, mask == 0.0)
     check("kalman.nis", nis, nis_ref, FUNC_RTOL)
     check_state_vector("kalman.x", x, x_ref, FUNC_RTOL, key="kalman.x")
     check_covariance("kalman.P", P_new, P_ref, FUNC_RTOL)
@@ -618,8 +704,29 @@ VARIANTS = {
     "nis_gates": {"gnss_pos_nis_gate": 11.34, "gnss_vel_nis_gate": 11.34},
     "mag_off": {"use_mag": False},
 }
-if "mag_nis_gate" in {f.name for f in dataclasses.fields(FilterParams)}:   # §5, newer parameter
-    VARIANTS["nis_gates"]["mag_nis_gate"] = 11.34
+VARIANTS["nis_gates"]["mag_nis_gate"] = 11.34
+
+# The optional blocks (§0.1) and the magnetometer's modes (§5a): variant -> params changes, with
+# the scenario's P0 extended by the block sigmas below and nonzero initial estimates.
+_MAG_CHECKS = {"mag_dip_gate_rad": np.radians(10.0), "mag_nis_gate": 11.34, "mag_heading_nis_gate": 6.63}
+LAYOUT_VARIANTS = {
+    "mag_blocks_vector": {"mag_bias_states": True, "field_error_states": True, **_MAG_CHECKS},
+    "mag_blocks_learning": {"mag_bias_states": True, "field_error_states": True, "mag_fusion": MAG_FUSION_AUTO,
+                            **_MAG_CHECKS},
+    "mag_heading": {"mag_bias_states": True, "field_error_states": True, "mag_fusion": MAG_FUSION_HEADING,
+                    **_MAG_CHECKS},
+    "mag_auto": {"mag_bias_states": True, "field_error_states": True, "mag_fusion": MAG_FUSION_AUTO,
+                 "mag_auto_window_s": 0.02, **_MAG_CHECKS},
+    "field_error_only": {"field_error_states": True},
+    "heading_15": {"mag_fusion": MAG_FUSION_HEADING, "mag_heading_nis_gate": 6.63},
+    "scale_factors": {"scale_factor_states": True, "gyro_scale_sigma": 1e-3, "accel_scale_sigma": 2e-3},
+    "all_27": {"mag_bias_states": True, "field_error_states": True, "scale_factor_states": True,
+               "mag_fusion": MAG_FUSION_AUTO, "gyro_scale_sigma": 1e-3, "accel_scale_sigma": 2e-3, **_MAG_CHECKS},
+}
+VARIANTS.update(LAYOUT_VARIANTS)
+# prior 1-sigma of the optional blocks (the hard iron large enough to be learned in "learning")
+BLOCK_SIGMA = {"mag_bias": 0.5e-6, "field_error": 0.14e-6, "gyro_scale": 1e-3, "accel_scale": 2e-3}
+LEARNING_HARD_IRON_SIGMA_T = 4e-6
 
 
 # Variants that give run_batch an optional input array of the scenario instead of changing a
@@ -627,10 +734,27 @@ if "mag_nis_gate" in {f.name for f in dataclasses.fields(FilterParams)}:   # §5
 INPUT_VARIANTS = {"increment_var": "imu_increment_var"}
 
 
+def _initial_for_layout(init: InitialState, layout, learning: bool) -> InitialState:
+    """The scenario's initial state with P0 extended by the optional blocks' priors (block
+    diagonal) and nonzero initial estimates for them (a calibration's, say)."""
+    P0 = np.zeros((layout.n, layout.n))
+    P0[:15, :15] = init.P0
+    for name in layout.extra_blocks:
+        s_ = LEARNING_HARD_IRON_SIGMA_T if (learning and name == "mag_bias") else BLOCK_SIGMA[name]
+        P0[layout[name], layout[name]] = np.eye(3) * s_**2
+    return dataclasses.replace(init, P0=P0, mag_bias_T=np.array([0.2e-6, -0.3e-6, 0.1e-6]),
+                               field_error_T=np.array([30e-9, -20e-9, 50e-9]),
+                               gyro_scale=np.array([1e-3, -2e-3, 5e-4]), accel_scale=np.array([-1e-3, 2e-3, 1e-3]))
+
+
 def _variant_args(scenario, name):
     """(params, positional run_batch arguments, keyword arguments) of a variant."""
     params = dataclasses.replace(scenario["params"], **VARIANTS.get(name, {}))
-    args = (params, scenario["init"], scenario["imu"], scenario["gnss"], scenario["mag"])
+    init = scenario["init"]
+    layout = layout_of(params)
+    if layout.n > 15:
+        init = _initial_for_layout(init, layout, learning=name == "mag_blocks_learning")
+    args = (params, init, scenario["imu"], scenario["gnss"], scenario["mag"])
     keyword = INPUT_VARIANTS.get(name)
     kwargs = {keyword: scenario[keyword]} if keyword else {}
     return params, args, kwargs
@@ -641,15 +765,20 @@ def _run_cache():
     return {}
 
 
+def _run(scenario, cache, name):
+    """(variant, params, C++ result, reference result), each variant run once per module."""
+    if name not in cache:
+        params, args, kwargs = _variant_args(scenario, name)
+        cache[name] = (name, params, core.run_batch(*args, **kwargs), ref_run_batch(*args, **kwargs))
+    return cache[name]
+
+
 @pytest.fixture(scope="module", params=list(VARIANTS) + list(INPUT_VARIANTS))
 def runs(request, scenario, _run_cache):
-    """(variant, params, C++ result, reference result), each variant run once per module."""
-    name = request.param
-    if name not in _run_cache:
-        params, args, kwargs = _variant_args(scenario, name)
-        _run_cache[name] = (name, params, core.run_batch(*args, **kwargs),
-                            ref_run_batch(*args, **kwargs))
-    return _run_cache[name]
+    return _run(scenario, _run_cache, request.param)
+
+
+STATE_15_VARIANTS = [v for v in list(VARIANTS) + list(INPUT_VARIANTS) if v not in LAYOUT_VARIANTS]
 
 
 def _ned_m(nav_a, nav_b):
@@ -690,12 +819,25 @@ STATE_LABELS = ("dN", "dE", "dD", "dvN", "dvE", "dvD", "phiN", "phiE", "phiD",
                 "bgx", "bgy", "bgz", "bax", "bay", "baz")
 
 
+def _state_labels(n: int) -> list[str]:
+    return list(STATE_LABELS) + [f"x{j}" for j in range(15, n)]
+
+
 def test_run_std(runs):
     name, _, c, r = runs
     assert c["std"].shape == r["std"].shape
-    for j, label in enumerate(STATE_LABELS):      # one scale per state: they carry units
+    for j, label in enumerate(_state_labels(r["std"].shape[1])):      # one scale per state: they carry units
         check(f"run[{name}].std.{label}", c["std"][:, j], r["std"][:, j], RUN_RTOL,
               key=f"run.std[{name}]")
+
+
+def test_run_extra(runs):
+    """The optional blocks' estimates (§8 `extra`), each block with its own scale."""
+    name, _, c, r = runs
+    assert c["extra"].shape == r["extra"].shape == (N_IMU, r["std"].shape[1] - 15)
+    for j in range(0, r["extra"].shape[1], 3):
+        check(f"run[{name}].extra[{j}:{j + 3}]", c["extra"][:, j:j + 3], r["extra"][:, j:j + 3], RUN_RTOL,
+              key=f"run.extra[{name}]")
 
 
 def test_run_cov_blocks(runs):
@@ -730,8 +872,8 @@ def compare_innovations(name: str, a: np.ndarray, b: np.ndarray) -> None:
                            f"C++ {a[bad[:10], 2].tolist()}, reference {b[bad[:10], 2].tolist()}")
     assert np.array_equal(np.isnan(a), np.isnan(b)), "NaN at different places in the records"
     for kind, label in ((KIND_GNSS_POSITION, "gnss_position"), (KIND_GNSS_VELOCITY, "gnss_velocity"),
-                        (KIND_MAG, "mag")):
-        for status in (STATUS_USED, STATUS_GATED):
+                        (KIND_MAG, "mag"), (KIND_MAG_HEADING, "mag_heading"), (KIND_MAG_MAGNITUDE, "mag_magnitude")):
+        for status in (STATUS_USED, STATUS_GATED, STATUS_GATED_MAGNITUDE, STATUS_GATED_DIP):
             rows = (b[:, 1] == kind) & (b[:, 2] == status)
             if not rows.any():
                 continue
@@ -741,10 +883,11 @@ def compare_innovations(name: str, a: np.ndarray, b: np.ndarray) -> None:
                       key=f"run.innovations.{label}.{what}[{name}]")
 
 
-def test_run_scenario_exercises_the_rules(runs, scenario):
+@pytest.mark.parametrize("variant", STATE_15_VARIANTS)
+def test_run_scenario_exercises_the_rules(variant, scenario, _run_cache):
     """The inputs do what the cross-check relies on (checked on the reference; the C++ has
     been shown equal above): otherwise the comparisons could pass vacuously."""
-    name, params, c, r = runs
+    name, params, c, r = _run(scenario, _run_cache, variant)
     rec = r["innovations"]
     t, gnss, mag = scenario["imu"][:, 0], scenario["gnss"], scenario["mag"]
     kind, status = rec[:, 1], rec[:, 2]
@@ -764,13 +907,15 @@ def test_run_scenario_exercises_the_rules(runs, scenario):
     if params.use_mag:
         mag_rec = rec[kind == KIND_MAG]
         assert len(mag_rec) == np.sum(mag[:, 0] <= t[-1] + params.time_tolerance_s)
+        by_magnitude = mag_rec[mag_rec[:, 2] == STATUS_GATED_MAGNITUDE]   # §5a check 1, status 2
+        assert np.all(np.isfinite(by_magnitude[:, 3:]))
+        np.testing.assert_array_equal(by_magnitude[:, 0], [scenario["t_gated_mag"]])
         gated = mag_rec[mag_rec[:, 2] == STATUS_GATED]
         assert np.all(np.isfinite(gated[:, 3:]))
-        assert scenario["t_gated_mag"] in gated[:, 0]     # the magnitude gate
         if getattr(params, "mag_nis_gate", 0.0) > 0.0:      # and the NIS gate rejects a few more
-            assert 2 <= len(gated) <= 0.25 * len(mag_rec), f"{len(gated)} magnetometer samples gated"
+            assert 1 <= len(gated) <= 0.25 * len(mag_rec), f"{len(gated)} magnetometer samples gated"
         else:
-            assert len(gated) == 1
+            assert len(gated) == 0
     else:
         assert not np.any(kind == KIND_MAG)
     if params.gnss_pos_nis_gate > 0:
@@ -788,6 +933,30 @@ def test_run_scenario_exercises_the_rules(runs, scenario):
     # row 0 is the initial state after the measurements at t_0 (position updated by the t_0 fix)
     assert r["nav"][0, 1] != scenario["init"].lat_rad
     assert np.all(c["std"][0] < np.sqrt(np.diag(scenario["init"].P0)) + 1e-15)
+
+
+@pytest.mark.parametrize("variant", list(LAYOUT_VARIANTS))
+def test_run_layout_variants_exercise_their_rules(variant, scenario, _run_cache):
+    """Each layout variant does what it is there for (on the reference; C++ equal above)."""
+    name, params, c, r = _run(scenario, _run_cache, variant)
+    rec = r["innovations"]
+    kind, status = rec[:, 1], rec[:, 2]
+    kinds = set(np.unique(kind).astype(int))
+    if name == "mag_blocks_learning":       # field strength while the hard iron is learned, then 3-axis
+        assert KIND_MAG_MAGNITUDE in kinds and KIND_MAG in kinds
+        assert rec[kind == KIND_MAG_MAGNITUDE, 0].max() < rec[kind == KIND_MAG, 0].min()
+    if name in ("mag_heading", "heading_15"):
+        assert KIND_MAG_HEADING in kinds and KIND_MAG not in kinds
+        assert (KIND_MAG_MAGNITUDE in kinds) == (name == "mag_heading")   # two records per sample with blocks
+    if name == "mag_auto":                  # the turned samples send it to heading and it comes back
+        heading_t = rec[kind == KIND_MAG_HEADING, 0]
+        assert heading_t.size > 0 and rec[kind == KIND_MAG, 0].max() > heading_t.max()
+    if params.mag_dip_gate_rad > 0:
+        assert np.any(status == STATUS_GATED_MAGNITUDE)             # the 30 % too strong sample
+    if name == "scale_factors":
+        assert r["extra"].shape[1] == 6 and np.abs(r["extra"][-1] - r["extra"][0]).max() > 0
+    # every optional block moved away from its initial estimate: the comparison is not vacuous
+    assert np.all(np.abs(r["extra"][-1] - r["extra"][0]).reshape(-1, 3).max(axis=1) > 0)
 
 
 def test_run_second_order_phi_changes_the_result(scenario):
@@ -818,8 +987,7 @@ def test_run_increment_var_changes_the_result(scenario):
     for engine in (core.run_batch, ref_run_batch):
         none = engine(*args)
         zeros = engine(*args, imu_increment_var=np.zeros((n, 2)))
-        for key in none:
-            assert np.array_equal(zeros[key], none[key], equal_nan=True), (engine, key)
+        np.testing.assert_equal(zeros, none, err_msg=str(engine))   # every key; NaN equal to NaN
         with_var = engine(*args, imu_increment_var=var)
         assert np.all(with_var["std"][-1, 3:9] > none["std"][-1, 3:9]), engine
         # the variance of a split step is added (not only that of the whole steps)
@@ -887,8 +1055,9 @@ def _stream(params, init, imu, gnss, mag, imu_increment_var=None):
     tol = params.time_tolerance_s
     nav = core.Navigator(params, init, float(imu[0, 0]))
     n = len(imu)
-    out = {"nav": np.empty((n, 10)), "std": np.empty((n, 15)), "cov_blocks": np.empty((n, 3, 3, 3)),
-           "bias": np.empty((n, 6))}
+    n_states = nav.layout["size"]
+    out = {"nav": np.empty((n, 10)), "std": np.empty((n, n_states)), "cov_blocks": np.empty((n, 3, 3, 3)),
+           "bias": np.empty((n, 6)), "extra": np.empty((n, n_states - 15))}
     records = []
     ig = im = 0
     no_vel_seen = 0
@@ -920,6 +1089,10 @@ def _stream(params, init, imu, gnss, mag, imu_increment_var=None):
         for b in range(3):
             out["cov_blocks"][k, b] = P[3 * b:3 * b + 3, 3 * b:3 * b + 3]
         out["bias"][k] = np.r_[nav.gyro_bias_rad_s, nav.accel_bias_m_s2]
+        extra = {"mag_bias": nav.mag_bias_T, "field_error": nav.field_error_T, "gyro_scale": nav.gyro_scale,
+                 "accel_scale": nav.accel_scale}
+        out["extra"][k] = np.concatenate([extra[b] for b in ("mag_bias", "field_error", "gyro_scale", "accel_scale")
+                                          if b in nav.layout]) if n_states > 15 else []
 
     push_due(imu[0, 0] + tol)
     store(0)
@@ -941,7 +1114,7 @@ def test_streaming_equals_batch(scenario, variant):
     _, args, kwargs = _variant_args(scenario, variant)
     batch = core.run_batch(*args, **kwargs)
     stream = _stream(*args, **kwargs)
-    for key in ("nav", "std", "cov_blocks", "bias", "innovations"):
+    for key in ("nav", "std", "cov_blocks", "bias", "extra", "innovations"):
         a, b = stream[key], batch[key]
         assert a.shape == b.shape, f"{key}: streaming {a.shape}, batch {b.shape}"
         if not np.array_equal(a, b, equal_nan=True):

@@ -7,7 +7,8 @@ import pytest
 
 from insfusion.params import (GNSS_COLUMNS, IMU_COLUMNS, INNOVATION_COLUMNS, KIND_GNSS_POSITION,
                               KIND_GNSS_VELOCITY, KIND_MAG, MAG_COLUMNS, NAV_COLUMNS,
-                              STATUS_GATED, STATUS_STALE, STATUS_USED, FilterParams, InitialState)
+                              STATUS_GATED, STATUS_GATED_MAGNITUDE, STATUS_STALE, STATUS_USED,
+                              FilterParams, InitialState)
 from insfusion.reference import Navigator, earth, run_batch
 from insfusion.reference import error_model as em
 from insfusion.reference.navigator import PENDING_CAPACITY
@@ -291,7 +292,8 @@ def test_magnetometer_magnitude_gate_and_use_mag():
     mag[1, 1:4] *= 1.2                        # 20 % too strong: rejected, still recorded
     out = run_batch(make_params(), make_init(), imu, np.zeros((0, 13)), mag)
     rec = out["innovations"]
-    np.testing.assert_array_equal(rec[:, 2], [STATUS_USED, STATUS_GATED, STATUS_USED])
+    # §5a.5, §8: status 2 for the magnitude check (it was 0, "rejected by a gate", before §5a)
+    np.testing.assert_array_equal(rec[:, 2], [STATUS_USED, STATUS_GATED_MAGNITUDE, STATUS_USED])
     np.testing.assert_allclose(rec[1, 3:6], -0.2 * C_NB.T @ M_N, rtol=1e-6)
     assert np.all(np.isfinite(rec[1, 6:10])) and rec[1, 9] > 0
     out = run_batch(make_params(use_mag=False), make_init(), imu, np.zeros((0, 13)), mag)

@@ -1,8 +1,11 @@
 """Phi-angle INS error model in NED and its discretization (docs/algorithm.md §4;
 Shin 2005 ch. 2-3).
 
-    x' = F x + G w,   x = [dr (m, NED), dv (m/s), phi (rad), x_bg (rad/s), x_ba (m/s^2)]
-    w = [w_gyro, w_accel, w_bg, w_ba] with density Qc
+    x' = F x + G w,   x = [dr (m, NED), dv (m/s), phi (rad), x_bg (rad/s), x_ba (m/s^2),
+                           the optional blocks of the layout (§0.1): x_mb (T, body), x_fe (T, NED),
+                           x_sg, x_sa (1)]
+    w = [w_gyro, w_accel, w_bg, w_ba, one driving noise per optional block] with density Qc
+    d omega = x_bg + diag(omega_ib_b) x_sg,  d f = x_ba + diag(f_b) x_sa   (compensated outputs)
     Phi = I + F dt (+ (F dt)^2 / 2),   Qd = (Phi Q Phi^T + Q) / 2 with Q = G Qc G^T dt
 """
 from __future__ import annotations
@@ -10,9 +13,11 @@ from __future__ import annotations
 import numpy as np
 
 from . import earth
+from .layout import LAYOUT_15, Layout, layout_of
 from .rotation import skew
 
-# Error-state indices (§0)
+# Error-state indices of the five blocks every layout has (§0); the sizes of the 15-state layout
+# (the optional blocks and the sizes of the others: layout.py)
 K_POS = 0
 K_VEL = 3
 K_ATT = 6
@@ -35,11 +40,15 @@ ACCEL_BIAS = slice(K_ACCEL_BIAS, K_ACCEL_BIAS + 3)
 
 
 def system_matrix(lat_rad: float, height_m: float, v_n: np.ndarray, C_nb: np.ndarray,
-                  f_b: np.ndarray, gyro_markov_time_s: float,
-                  accel_markov_time_s: float) -> np.ndarray:
-    """Continuous-time F (15x15) at the state after the mechanization step (§4).
+                  f_b: np.ndarray, gyro_markov_time_s: float, accel_markov_time_s: float,
+                  layout: Layout = LAYOUT_15, omega_ib_b: np.ndarray | None = None, *,
+                  mag_bias_time_s: float | None = None, field_error_time_s: float | None = None,
+                  scale_time_s: float | None = None) -> np.ndarray:
+    """Continuous-time F (n x n for the layout) at the state after the mechanization step (§4).
 
-    f_b is the compensated specific force dvel/dt of that step (m/s^2)."""
+    f_b and omega_ib_b are the compensated specific force dvel/dt (m/s^2) and body rate
+    dtheta/dt (rad/s) of that step. omega_ib_b and the correlation times of the optional blocks
+    are needed only by the layouts that have those blocks (a missing one raises ValueError)."""
     M_m, N_m = earth.radii(lat_rad)
     Rm, Rn = M_m + height_m, N_m + height_m
     v_north, v_east = v_n[0], v_n[1]
@@ -63,7 +72,7 @@ def system_matrix(lat_rad: float, height_m: float, v_n: np.ndarray, C_nb: np.nda
     Den_v = Dtheta.copy()  # §4 writes the same matrix for Den_v
     dg_dr = np.diag([0.0, 0.0, 2.0 * gamma / (np.sqrt(M_m * N_m) + height_m)])
 
-    F = np.zeros((N_STATES, N_STATES))
+    F = np.zeros((layout.n, layout.n))
     # position error
     F[POS, POS] = -skew(omega_en_n) - v_x @ Dtheta
     F[POS, VEL] = np.eye(3)
@@ -80,36 +89,83 @@ def system_matrix(lat_rad: float, height_m: float, v_n: np.ndarray, C_nb: np.nda
     # residual biases, first-order Gauss-Markov
     F[GYRO_BIAS, GYRO_BIAS] = -np.eye(3) / gyro_markov_time_s
     F[ACCEL_BIAS, ACCEL_BIAS] = -np.eye(3) / accel_markov_time_s
+    # scale factors (§4): d f = diag(f_b) x_sa enters like x_ba, d omega = diag(omega_ib_b) x_sg
+    # like x_bg; Gauss-Markov with the shared scale_time_s
+    if layout.has("gyro_scale"):
+        omega_ib_b = _required(omega_ib_b, "omega_ib_b", "the scale blocks")
+        T_scale = _required(scale_time_s, "scale_time_s", "the scale blocks")
+        F[VEL, layout["accel_scale"]] = C_nb @ np.diag(f_b)
+        F[ATT, layout["gyro_scale"]] = -C_nb @ np.diag(omega_ib_b)
+        F[layout["gyro_scale"], layout["gyro_scale"]] = -np.eye(3) / T_scale
+        F[layout["accel_scale"], layout["accel_scale"]] = -np.eye(3) / T_scale
+    # magnetometer blocks (§4): Gauss-Markov, coupled to nothing else in F
+    if layout.has("mag_bias"):
+        T_mag_bias = _required(mag_bias_time_s, "mag_bias_time_s", "the mag_bias block")
+        F[layout["mag_bias"], layout["mag_bias"]] = -np.eye(3) / T_mag_bias
+    if layout.has("field_error"):
+        T_field = _required(field_error_time_s, "field_error_time_s", "the field_error block")
+        F[layout["field_error"], layout["field_error"]] = -np.eye(3) / T_field
     return F
 
 
-def noise_input_matrix(C_nb: np.ndarray) -> np.ndarray:
-    """G (15x12) for the noise order [w_gyro, w_accel, w_bg, w_ba] (§4)."""
-    G = np.zeros((N_STATES, N_NOISES))
+def system_matrix_for(params, layout: Layout, lat_rad: float, height_m: float, v_n: np.ndarray,
+                      C_nb: np.ndarray, f_b: np.ndarray, omega_ib_b: np.ndarray) -> np.ndarray:
+    """system_matrix with the correlation times of FilterParams (§4, §9)."""
+    return system_matrix(lat_rad, height_m, v_n, C_nb, f_b, params.gyro_markov_time_s,
+                         params.accel_markov_time_s, layout, omega_ib_b,
+                         mag_bias_time_s=params.mag_bias_time_s,
+                         field_error_time_s=params.field_error_time_s,
+                         scale_time_s=params.scale_time_s)
+
+
+def _required(value, name: str, what: str):
+    if value is None:
+        raise ValueError(f"system_matrix: {name} is needed for {what} of the layout")
+    return value
+
+
+def noise_input_matrix(C_nb: np.ndarray, layout: Layout = LAYOUT_15) -> np.ndarray:
+    """G (n x (n - 3)) for the noise order [w_gyro, w_accel, w_bg, w_ba, then one driving
+    noise per optional block in layout order] (§4)."""
+    G = np.zeros((layout.n, layout.n_noises))
     G[VEL, W_ACCEL:W_ACCEL + 3] = C_nb
     G[ATT, W_GYRO:W_GYRO + 3] = -C_nb
     G[GYRO_BIAS, W_GYRO_BIAS:W_GYRO_BIAS + 3] = np.eye(3)
     G[ACCEL_BIAS, W_ACCEL_BIAS:W_ACCEL_BIAS + 3] = np.eye(3)
+    for name in layout.extra_blocks:
+        G[layout[name], layout.noise_slice(name)] = np.eye(3)
     return G
 
 
-def noise_density(params) -> np.ndarray:
-    """Qc (12x12) from FilterParams (§4): white sigma per sample at fs -> sigma^2 / fs;
-    Gauss-Markov driving noise 2 sigma^2 / T."""
+def noise_density(params, layout: Layout | None = None) -> np.ndarray:
+    """Qc ((n - 3) x (n - 3)) from FilterParams for its layout (§4; or the layout given): white
+    sigma per sample at fs -> sigma^2 / fs; Gauss-Markov driving noise 2 sigma^2 / T per axis."""
+    layout = layout_of(params) if layout is None else layout
     fs = params.imu_rate_hz
-    diag = np.concatenate([
+    parts = [
         np.full(3, params.gyro_white_rad_s**2 / fs),
         np.full(3, params.accel_white_m_s2**2 / fs),
         np.full(3, 2.0 * params.gyro_markov_sigma_rad_s**2 / params.gyro_markov_time_s),
         np.full(3, 2.0 * params.accel_markov_sigma_m_s2**2 / params.accel_markov_time_s),
-    ])
-    return np.diag(diag)
+    ]
+    # one 3-vector of sigma and its time per optional block, in layout order (§4, §9)
+    markov = {
+        "mag_bias": (np.full(3, params.mag_bias_sigma_T), params.mag_bias_time_s),
+        "field_error": (np.asarray(params.field_error_sigma_T, dtype=float).reshape(3),
+                        params.field_error_time_s),
+        "gyro_scale": (np.full(3, params.gyro_scale_sigma), params.scale_time_s),
+        "accel_scale": (np.full(3, params.accel_scale_sigma), params.scale_time_s),
+    }
+    for name in layout.extra_blocks:
+        sigma, time_s = markov[name]
+        parts.append(2.0 * sigma**2 / time_s)
+    return np.diag(np.concatenate(parts))
 
 
 def transition_matrix(F: np.ndarray, dt_s: float, second_order: bool) -> np.ndarray:
     """Phi = I + F dt (+ (F dt)^2 / 2 when second_order) (§4)."""
     F_dt = F * dt_s
-    Phi = np.eye(N_STATES) + F_dt
+    Phi = np.eye(F.shape[0]) + F_dt
     if second_order:
         Phi += 0.5 * F_dt @ F_dt
     return Phi
