@@ -5,6 +5,8 @@
 #   system (apt):  Eigen, doctest, CMake, Ninja, g++, python3-venv, python3-dev
 #   .venv:         made with $PYTHON (default: the first python3 on PATH); reused while it works
 #   the package:   built once as a wheel (build/dist), installed into .venv with its test extras
+# INSFUSION_WITH_TESTS=1 (tools/run_tests.sh) builds the C++ unit tests in the same CMake tree
+# (build/wheel), so that ctest runs on the very library the wheel carries without a second build.
 # Afterwards: `source .venv/bin/activate`, then `insfusion ...` and `python -c "import insfusion"`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -22,8 +24,13 @@ if ! .venv/bin/python -c "import sys" >/dev/null 2>&1; then
 fi
 PIP=".venv/bin/python -m pip --disable-pip-version-check -q"
 $PIP install "pip>=23.1" "scikit-build-core>=0.10" "pybind11>=2.12"
+settings=()
+if [ "${INSFUSION_WITH_TESTS:-0}" = 1 ]; then
+  settings+=(--config-settings=cmake.define.INSFUSION_BUILD_TESTS=ON
+             "--config-settings=cmake.define.INSFUSION_TEST_PYTHON=$(pwd)/.venv/bin/python")
+fi
 rm -rf build/dist
-$PIP wheel --no-deps --no-build-isolation --wheel-dir build/dist .
+$PIP wheel --no-deps --no-build-isolation ${settings[@]+"${settings[@]}"} --wheel-dir build/dist .
 wheel=$(ls build/dist/insfusion-*.whl)
 $PIP install --force-reinstall --no-deps "$wheel"
 $PIP install "${wheel}[test,dask]"
