@@ -21,14 +21,13 @@ attitude was carried. They become the initial covariance.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .config import Config
-from .dataset import Dataset, DatasetError, InitialState
+from .dataset import Dataset
 
 STILL_STD_FACTOR = 3.0          # window std <= factor x the log's quiet-window std ...
 STILL_GYRO_STD_DEG_S = 0.5      # ... or below this vibration allowance
@@ -318,15 +317,19 @@ def align(ds: Dataset, config: Config, field_n_T: np.ndarray | None = None,
             horizontal = math.hypot(field_n_T[0], field_n_T[1])
             tan_incl = abs(field_n_T[2]) / max(horizontal, 1e-9)
             noise = config.mag.white_uT * 1e-6 / math.sqrt(int(mwin.sum())) / horizontal
-            std_yaw = math.hypot(std_tilt * tan_incl, noise)
+            # a hard iron the filter estimates is not known yet: its prior turns the field's horizontal
+            # direction by up to its 1-sigma over the horizontal field (capped at a uniform heading)
+            hard_iron = config.mag.bias_sigma_uT * 1e-6 / horizontal if config.filter.mag_bias_states else 0.0
+            std_yaw = min(math.sqrt((std_tilt * tan_incl) ** 2 + noise**2 + math.atan(hard_iron) ** 2),
+                          math.pi / math.sqrt(3.0))
             source = "magnetometer"
             decl = math.degrees(math.atan2(field_n_T[1], field_n_T[0]))
             heading_text = (f"heading from the magnetometer over {int(mwin.sum())} samples "
                             f"(|m|/|model| = {ratio:.2f}, dip {dip:.1f} deg vs model {dip_model:.1f} deg, "
                             f"declination {decl:.2f} deg from the model)")
         else:
-            notes.append(f"magnetometer NOT USABLE for the heading: {why}; the filter's +-"
-                         f"{config.filter.mag_gate_fraction * 100:.0f} % gate will reject it in the run")
+            notes.append(f"magnetometer NOT USABLE for the heading: {why}; the filter's checks decide sample by "
+                         "sample (the magnetometer line of the summary)")
     if source == "none":
         courses = _gnss_courses(ds, float(t[i0]))
         if courses is not None:
@@ -400,48 +403,3 @@ def align(ds: Dataset, config: Config, field_n_T: np.ndarray | None = None,
                      t_s=float(t[0]), still=still if at_rest else None, heading_source=source,
                      gyro_bias_rad_s=bias if at_rest else None, std_gyro_bias_rad_s=std_bias,
                      vel_ned_m_s=vel, std_vel_m_s=std_vel, mag_usable=mag_usable, notes=notes)
-
-
-def static_alignment(ds: Dataset, config: Config, field_n_T: np.ndarray | None,
-                     duration_s: float = 1.0) -> Alignment:
-    """Kept for callers of the first version: `align` with a `duration_s` minimum still window."""
-    return align(ds, config, field_n_T, min_still_s=duration_s)
-
-
-def with_roll_pitch_from_log(ds: Dataset, config: Config, std_roll_pitch_deg: float | None = None) -> Dataset:
-    """A copy of ds whose initial state takes roll and pitch from the log's own orientation
-    (Dataset.orientation, e.g. ROS sensor_msgs/Imu) at the first IMU sample, and everything else
-    (heading, position, velocity, their 1-sigma) from `align`; says so in the notes.
-
-    Refused for a peer estimator's attitude (PX4's EKF2 vehicle_attitude is the yardstick)."""
-    from .engine import initial_state
-    o = ds.orientation
-    if o is None or o.t_s.size == 0:
-        raise DatasetError(f"{ds.source}: roll/pitch from the log asked, but the log carries no orientation")
-    if "peer" in o.source or "vehicle_attitude" in o.source:
-        raise DatasetError(f"{ds.source}: {o.source} is another estimator's solution kept for comparison; "
-                           "it is never used to align (align from the IMU instead)")
-    t0 = float(ds.imu.t_s[0])
-    k = int(np.argmin(np.abs(o.t_s - t0)))
-    if abs(o.t_s[k] - t0) > 1.0:
-        raise DatasetError(f"{ds.source}: the log's orientation starts at t = {o.t_s[0]:.2f} s, "
-                           f"more than 1 s from the first IMU sample")
-    rp = o.euler_rad()[k, :2]
-    init, how = initial_state(ds, config)
-    from .reference.rotation import dcm_from_quat
-    yaw = _euler(dcm_from_quat(init.q_nb))[2]
-    std_yaw = math.sqrt(init.P0[8, 8])
-    if std_roll_pitch_deg is None:
-        std_rp = (float(np.nanmax(o.std_rad[k, :2])) if o.std_rad is not None
-                  and np.isfinite(o.std_rad[k, :2]).any() else math.radians(1.0))
-    else:
-        std_rp = math.radians(std_roll_pitch_deg)
-    new = dataclasses.replace(ds, notes=list(ds.notes))
-    new.initial = InitialState(lat_rad=init.lat_rad, lon_rad=init.lon_rad, height_m=init.height_m,
-                               vel_ned_m_s=np.array(init.vel_n_m_s, float), euler_rad=np.array([rp[0], rp[1], yaw]),
-                               std_position_m=math.sqrt(init.P0[0, 0]), std_velocity_m_s=math.sqrt(init.P0[3, 3]),
-                               std_roll_pitch_rad=std_rp, std_yaw_rad=std_yaw)
-    new.notes.append(f"initial roll/pitch SEEDED from the log's orientation ({o.source}) at t = {o.t_s[k]:.3f} s: "
-                     f"{math.degrees(rp[0]):.2f}, {math.degrees(rp[1]):.2f} deg (1-sigma {math.degrees(std_rp):.2f} "
-                     f"deg), as asked; heading, position and velocity from the alignment: {how}")
-    return new

@@ -1,4 +1,4 @@
-"""The command line (DESIGN.md §6): insfusion simulate | run | reproduce | evaluate | plot, and
+"""The command line (DESIGN.md §6): insfusion simulate | run | magcal | reproduce | evaluate | plot, and
 insfusion --cmake-dir (the installed C++ package, for find_package(insfusion))."""
 from __future__ import annotations
 
@@ -46,8 +46,11 @@ def cmd_run(args) -> int:
     if args.mounting_rpy_deg is not None:
         options["mounting_rpy_deg"] = tuple(args.mounting_rpy_deg)
     ds = load(args.input, **options)
+    if args.mag_calibration:
+        from .magcal import apply_calibration, read_calibration
+        ds = apply_calibration(ds, read_calibration(args.mag_calibration))
     if args.roll_pitch_from_log:
-        from .alignment import with_roll_pitch_from_log
+        from .initial_state import with_roll_pitch_from_log
         ds = with_roll_pitch_from_log(ds, config)
     solution = run(ds, config, engine=args.engine)
     path = solution.write(args.out)
@@ -64,6 +67,23 @@ def cmd_run(args) -> int:
           f"{Path(args.out) / 'summary.txt'}")
     for line in run_lines:
         print(f"  {line}")
+    return 0
+
+
+def cmd_magcal(args) -> int:
+    from .io import load
+    from .magcal import calibrate_dataset
+    config = _config_from_args(args)
+    options = {}
+    if args.mounting_rpy_deg is not None:
+        options["mounting_rpy_deg"] = tuple(args.mounting_rpy_deg)
+    cal = calibrate_dataset(load(args.input, **options), noise_T=config.mag.white_uT * 1e-6)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(cal.to_toml(), encoding="utf-8")
+    for line in cal.summary():
+        print(line)
+    print(f"wrote {out} (apply it with: insfusion run INPUT --mag-calibration {out})")
     return 0
 
 
@@ -99,7 +119,17 @@ def build_parser() -> argparse.ArgumentParser:
                         "white_noise_from_data; the summary always gives both)")
     p.add_argument("--report", default=None, metavar="DIR",
                    help="also write report.md with figures (track, attitude and biases with 3 sigma, innovations)")
+    p.add_argument("--mag-calibration", default=None, metavar="CAL.toml",
+                   help="calibrate the magnetometer samples first (hard and soft iron from insfusion magcal)")
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("magcal", help="fit the magnetometer's hard and soft iron to a log (writes CAL.toml)")
+    p.add_argument("input", metavar="INPUT")
+    p.add_argument("--out", required=True, metavar="CAL.toml")
+    _add_config_options(p)
+    p.add_argument("--mounting-rpy-deg", type=float, nargs=3, metavar=("ROLL", "PITCH", "YAW"),
+                   help="IMU-to-vehicle mounting for readers that take it (ROS bags)")
+    p.set_defaults(func=cmd_magcal)
 
     p = sub.add_parser("reproduce", help="Monte Carlo reproduction of the report's Table 1")
     p.add_argument("--runs", type=int, default=3, help="runs per mode (default 3)")
@@ -117,6 +147,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", default=None, metavar="FILE")
     p.add_argument("--report", default=None, metavar="DIR", help="write report.md with figures into DIR")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--no-compare", action="store_true",
+                   help="do not also run the report's own 15-state filter on the same data")
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser("evaluate", help="metrics of a solution against a truth")
@@ -148,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         return 0
     if args.command is None:
-        parser.error("a command is required (simulate, run, reproduce, evaluate, plot)")
+        parser.error("a command is required (simulate, run, magcal, reproduce, evaluate, plot)")
     try:
         return args.func(args)
     except (ConfigError, DatasetError, ValueError, OSError, RuntimeError) as exc:

@@ -18,8 +18,11 @@ from typing import Any
 
 import numpy as np
 
-from .params import FilterParams
+from .chi_square import same_tail_gate
+from .params import MAG_FUSION_AUTO, MAG_FUSION_HEADING, MAG_FUSION_VECTOR, FilterParams
 from .toml_file import read_toml
+
+MAG_FUSION_MODES = {"vector": MAG_FUSION_VECTOR, "heading": MAG_FUSION_HEADING, "auto": MAG_FUSION_AUTO}
 
 
 class ConfigError(ValueError):
@@ -57,15 +60,35 @@ class ImuSpec:
     gyro_markov_sigma_deg_s: float = _num(0.0, 0.0)
     gyro_markov_time_s: float = _num(3600.0, 0.0, lo_open=True)
     gyro_white_deg_s: float = _num(0.0, 0.0, doc="white noise, 1-sigma per sample at rate_hz")
+    gyro_scale_ppm: float = _num(0.0, 0.0, 1e5, doc="scale-factor error per axis, 1-sigma (the simulator draws a "
+                                 "constant; the filter's scale blocks take it as their Gauss-Markov 1-sigma)")
+    accel_scale_ppm: float = _num(0.0, 0.0, 1e5)
+    scale_time_s: float = _num(3600.0, 0.0, lo_open=True, doc="filter only: correlation time of the scale blocks")
     white_noise_from_data: bool = _flag(False, "filter only: run with the larger of the configured and the "
                                         "measured white noise, at the data's rate (imu_noise.py)")
 
 
 @dataclass(frozen=True)
 class MagSpec:
-    """Three-axis magnetometer: white noise and (for the simulator) iron effects."""
+    """Three-axis magnetometer: white noise, the residual hard iron and field-model error the
+    filter allows for, and (for the simulator) iron effects and a field-model error."""
     rate_hz: float = _num(100.0, 0.0, 10000.0, lo_open=True)
     white_uT: float = _num(0.4, 0.0, lo_open=True, doc="white noise, 1-sigma per axis")
+    bias_sigma_uT: float = _num(10.0, 0.0, 1000.0, doc="filter: residual hard iron per axis, 1-sigma (prior and "
+                                "Gauss-Markov); an uncalibrated installation")
+    calibrated_bias_sigma_uT: float = _num(1.0, 0.0, 1000.0, doc="filter: the same for data whose hard and soft "
+                                           "iron were removed (an autopilot's calibrated topic, insfusion magcal)")
+    bias_time_s: float = _num(1e7, 0.0, lo_open=True, doc="filter: correlation time of the hard iron (1e7 s: "
+                              "it drifts by 1.3 uT a day)")
+    field_error_sigma_nT: tuple[float, float, float] = _vec3(
+        (137.0, 89.0, 141.0), "the geomagnetic model's error N, E, D, 1-sigma: WMM2025's published global "
+        "uncertainty (the filter's prior; the simulator's draw with field_error_draw)")
+    field_error_time_s: float = _num(3e4, 0.0, lo_open=True, doc="filter: correlation time of the model error "
+                                     "along the route (3e4 s: 47 nT of change in 30 min)")
+    field_error_nT: tuple[float, float, float] = _vec3((0.0, 0.0, 0.0), "simulator: the true field minus the "
+                                                       "model's, NED (a constant offset)")
+    field_error_draw: bool = _flag(False, "simulator: draw the offset from field_error_sigma_nT (per seed) and "
+                                   "add it to field_error_nT")
     hard_iron_uT: tuple[float, float, float] = _vec3((0.0, 0.0, 0.0), "constant offset, body FRD")
     soft_iron_scale: tuple[float, float, float] = _vec3((1.0, 1.0, 1.0), "per-axis scale factor")
     soft_iron_offdiag: tuple[float, float, float] = _vec3(
@@ -111,8 +134,22 @@ class GnssSpec:
 class FilterSpec:
     """Navigator options that are not sensor properties."""
     use_mag: bool = _flag(True, "fuse the magnetometer")
+    mag_fusion: str = _text("auto", ("auto", "vector", "heading"),
+                            doc="3-axis ('vector'), heading only, or 'auto': vector while the 3-axis innovations "
+                                "are consistent with their covariance, heading only while they are not "
+                                "(docs/algorithm.md §5a)")
+    mag_bias_states: bool = _flag(True, "estimate the magnetometer's hard iron (3 states)")
+    field_error_states: bool = _flag(True, "estimate the geomagnetic model's error along the route (3 states)")
+    scale_factor_states: bool = _flag(False, "estimate gyro and accelerometer scale factors (6 states)")
     mag_gate_fraction: float = _num(0.10, 0.0, 1.0, lo_open=True,
-                                    doc="use a sample only within this fraction of |m_n|")
+                                    doc="use a sample only within this fraction of |m_n| (plus 3 sigma of the "
+                                        "magnetometer states' uncertainty)")
+    mag_dip_gate_deg: float = _num(10.0, 0.0, 90.0, doc="reject a sample whose dip differs from the model's by more, "
+                                   "0 = off")
+    mag_auto_window_s: float = _num(10.0, 0.0, lo_open=True, doc="averaging time of the auto mode's NIS")
+    mag_learned_fraction: float = _num(0.1, 0.0, 1.0, doc="the attitude learns from the magnetometer once the hard "
+                                       "iron's 1-sigma is down to this fraction of the horizontal field; until then "
+                                       "only the field strength is fused (docs/algorithm.md §5a)")
     gnss_pos_nis_gate: float = _num(0.0, 0.0, doc="chi-square gate on the position NIS, 0 = off")
     gnss_vel_nis_gate: float = _num(0.0, 0.0, doc="chi-square gate on the velocity NIS, 0 = off")
     mag_nis_gate: float = _num(30.0, 0.0, doc="chi-square gate on the magnetometer NIS (3 dof: "
@@ -136,7 +173,7 @@ class FilterSpec:
     gnss_correlation_window_s: float = _num(
         1e9, 0.0, 1e9, doc="with gnss_correlated_error = 'inflate': horizon W over which the filter's GNSS 1-sigma is made honest about the "
         "correlated (Gauss-Markov) GNSS error it cannot estimate: R = white + correlated variance "
-        "times the fixes in W over the independent ones (engine.gnss_array); 1e9 = for any horizon "
+        "times the fixes in W over the independent ones (gnss_noise.gnss_array); 1e9 = for any horizon "
         "(the equivalent white noise 2 T / dt), 0 = off (the whole variance treated as white)")
 
 
@@ -251,15 +288,15 @@ class Config:
     def from_dict(cls, data: dict, source: str = "<config>", base: "Config | None" = None) -> "Config":
         """Build from nested tables; keys not given keep the values of `base` (or the defaults).
 
-        A table `[preset] name = "..."` starts from that preset instead."""
+        A table `[preset] name = "..."` starts from that preset instead (a preset may do so too)."""
         data = dict(data)
-        if base is None:
+        preset = data.pop("preset", None)
+        if preset is not None:
+            if not isinstance(preset, dict) or set(preset) != {"name"}:
+                raise ConfigError(f"{source}: [preset] must hold exactly one key, name")
+            base = cls.preset(preset["name"])
+        elif base is None:
             base = cls()
-            preset = data.pop("preset", None)
-            if preset is not None:
-                if not isinstance(preset, dict) or set(preset) != {"name"}:
-                    raise ConfigError(f"{source}: [preset] must hold exactly one key, name")
-                base = cls.preset(preset["name"])
         sections = {}
         for name, table in data.items():
             if name not in SECTIONS:
@@ -281,7 +318,7 @@ class Config:
         if name not in names:
             raise ConfigError(f"unknown preset '{name}'; known presets: {', '.join(names)}")
         text = resources.files("insfusion.presets").joinpath(f"{name}.toml").read_text("utf-8")
-        config = cls.from_dict(tomllib.loads(text), source=f"preset:{name}", base=cls())
+        config = cls.from_dict(tomllib.loads(text), source=f"preset:{name}")
         return dataclasses.replace(config, name=name)
 
     @staticmethod
@@ -299,7 +336,7 @@ class Config:
         """SI parameters for the engines (docs/algorithm.md §9).
 
         The dataset's lever arm wins over the configuration's when given."""
-        imu, flt = self.imu, self.filter
+        imu, flt, mag = self.imu, self.filter, self.mag
         lever = self.gnss.lever_arm_m if lever_arm_b_m is None else lever_arm_b_m
         return FilterParams(
             imu_rate_hz=imu.rate_hz,
@@ -309,7 +346,7 @@ class Config:
             gyro_markov_time_s=imu.gyro_markov_time_s,
             accel_markov_sigma_m_s2=imu.accel_markov_sigma_m_s2,
             accel_markov_time_s=imu.accel_markov_time_s,
-            mag_white_T=self.mag.white_uT * 1e-6,
+            mag_white_T=mag.white_uT * 1e-6,
             mag_gate_fraction=flt.mag_gate_fraction,
             gnss_pos_nis_gate=flt.gnss_pos_nis_gate,
             gnss_vel_nis_gate=flt.gnss_vel_nis_gate,
@@ -318,4 +355,19 @@ class Config:
             second_order_phi=flt.second_order_phi,
             time_tolerance_s=flt.time_tolerance_s,
             use_mag=flt.use_mag,
+            mag_bias_states=flt.mag_bias_states,
+            field_error_states=flt.field_error_states,
+            scale_factor_states=flt.scale_factor_states,
+            mag_bias_sigma_T=mag.bias_sigma_uT * 1e-6,
+            mag_bias_time_s=mag.bias_time_s,
+            field_error_sigma_T=np.array(mag.field_error_sigma_nT, dtype=float) * 1e-9,
+            field_error_time_s=mag.field_error_time_s,
+            gyro_scale_sigma=imu.gyro_scale_ppm * 1e-6,
+            accel_scale_sigma=imu.accel_scale_ppm * 1e-6,
+            scale_time_s=imu.scale_time_s,
+            mag_fusion=MAG_FUSION_MODES[flt.mag_fusion],
+            mag_dip_gate_rad=math.radians(flt.mag_dip_gate_deg),
+            mag_heading_nis_gate=same_tail_gate(flt.mag_nis_gate, 3, 1),
+            mag_auto_window_s=flt.mag_auto_window_s,
+            mag_learned_fraction=flt.mag_learned_fraction,
         )

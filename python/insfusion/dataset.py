@@ -57,6 +57,8 @@ class MagData:
     """Body-FRD magnetic field."""
     t_s: np.ndarray            # (K,)
     field_b_T: np.ndarray      # (K, 3)
+    calibrated: bool = False   # hard and soft iron already removed (an autopilot's, or insfusion magcal)
+    hard_iron_sigma_T: np.ndarray | None = None   # (3,) what a calibration left uncertain, when it says
 
 
 @dataclass

@@ -1,7 +1,7 @@
 """Variance of IMU increments that the noise model does not hold (docs/algorithm.md §8,
 "Increment variance"): intervals whose samples the logger dropped, and clipped samples.
 
-Sample k stands for the mean rate over (t_{k-1}, t_k] (engine.rates_to_increments), so an
+Sample k stands for the mean rate over (t_{k-1}, t_k] (increments.rates_to_increments), so an
 interval longer than the sensor's own carries the next sample's rate over time it did not
 measure, and a saturated sample reads less than the motion. Both errors are unknown but not
 small when the vehicle is shaken; the filter is told their size instead of trusting the data.

@@ -17,8 +17,12 @@ MAG_COLUMNS = ("t_s", "mag_x_T", "mag_y_T", "mag_z_T", "field_n_T", "field_e_T",
 
 # Columns of the per-update records both engines return (docs/algorithm.md §8).
 INNOVATION_COLUMNS = ("t_s", "kind", "status", "z0", "z1", "z2", "s0", "s1", "s2", "nis")
-KIND_GNSS_POSITION, KIND_GNSS_VELOCITY, KIND_MAG = 0, 1, 2
+KIND_GNSS_POSITION, KIND_GNSS_VELOCITY, KIND_MAG, KIND_MAG_HEADING, KIND_MAG_MAGNITUDE = 0, 1, 2, 3, 4
 STATUS_USED, STATUS_GATED, STATUS_STALE = 1, 0, -1
+STATUS_GATED_MAGNITUDE, STATUS_GATED_DIP = 2, 3     # magnetometer checks (docs/algorithm.md §5a)
+
+# Magnetometer fusion modes (docs/algorithm.md §5a)
+MAG_FUSION_VECTOR, MAG_FUSION_HEADING, MAG_FUSION_AUTO = 0, 1, 2
 
 # Columns of the navigation output, one row per IMU epoch.
 NAV_COLUMNS = ("t_s", "lat_rad", "lon_rad", "height_m", "vel_n_m_s", "vel_e_m_s", "vel_d_m_s",
@@ -43,6 +47,24 @@ class FilterParams:
     second_order_phi: bool = False
     time_tolerance_s: float = 1e-6
     use_mag: bool = True
+    # State layout (docs/algorithm.md §0.1): the optional blocks
+    mag_bias_states: bool = False
+    field_error_states: bool = False
+    scale_factor_states: bool = False
+    # Gauss-Markov models of the optional blocks (§4)
+    mag_bias_sigma_T: float = 10e-6
+    mag_bias_time_s: float = 1e7
+    field_error_sigma_T: np.ndarray = field(default_factory=lambda: np.array([137e-9, 89e-9, 141e-9]))
+    field_error_time_s: float = 3e4
+    gyro_scale_sigma: float = 0.0
+    accel_scale_sigma: float = 0.0
+    scale_time_s: float = 3600.0
+    # Magnetometer fusion (§5a)
+    mag_fusion: int = MAG_FUSION_VECTOR
+    mag_dip_gate_rad: float = 0.0          # 0 = off
+    mag_heading_nis_gate: float = 0.0      # chi-square threshold (1 dof), 0 = off
+    mag_auto_window_s: float = 10.0
+    mag_learned_fraction: float = 0.1     # horizontal hard-iron 1-sigma / horizontal field below which it is learned
 
 
 @dataclass
@@ -52,6 +74,11 @@ class InitialState:
     height_m: float
     vel_n_m_s: np.ndarray                  # (3,) NED
     q_nb: np.ndarray                       # (4,) scalar first, body FRD -> NED
-    P0: np.ndarray                         # (15, 15)
+    P0: np.ndarray                         # (n, n) for the layout of the FilterParams (§0.1)
     gyro_bias_rad_s: np.ndarray = field(default_factory=lambda: np.zeros(3))
     accel_bias_m_s2: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    # initial estimates of the optional blocks (ignored when the layout has no such block)
+    mag_bias_T: np.ndarray = field(default_factory=lambda: np.zeros(3))        # body FRD
+    field_error_T: np.ndarray = field(default_factory=lambda: np.zeros(3))     # NED
+    gyro_scale: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    accel_scale: np.ndarray = field(default_factory=lambda: np.zeros(3))

@@ -18,6 +18,14 @@ BIAS_STD_COLUMNS = ["std_" + c for c in BIAS_COLUMNS]
 EXTRA_STD_COLUMNS = ["std_north_m", "std_east_m"]
 SOLUTION_COLUMNS = TRAJECTORY_COLUMNS + STD_COLUMNS + EXTRA_STD_COLUMNS + BIAS_COLUMNS + BIAS_STD_COLUMNS
 RAD_S_TO_DEG_H = math.degrees(1.0) * 3600.0
+# The optional blocks' estimates (docs/algorithm.md §0.1), when the layout has them: column names
+# and the factor from SI to the unit in the name; each with its std_ column.
+OPTIONAL_BLOCK_COLUMNS = {
+    "mag_bias": (["mag_bias_x_uT", "mag_bias_y_uT", "mag_bias_z_uT"], 1e6),
+    "field_error": (["field_error_n_nT", "field_error_e_nT", "field_error_d_nT"], 1e9),
+    "gyro_scale": (["gyro_scale_x_ppm", "gyro_scale_y_ppm", "gyro_scale_z_ppm"], 1e6),
+    "accel_scale": (["accel_scale_x_ppm", "accel_scale_y_ppm", "accel_scale_z_ppm"], 1e6),
+}
 
 
 def euler_covariance(euler_rad: np.ndarray, P_att: np.ndarray) -> np.ndarray:
@@ -49,21 +57,38 @@ class Solution:
     innovations: np.ndarray        # (R, 10) INNOVATION_COLUMNS
     notes: list[str] = field(default_factory=list)
     engine: str = "cpp"
+    # the optional blocks present (docs/algorithm.md §0.1): name -> (N, 3) estimate and 1-sigma, SI
+    block_estimates: dict[str, np.ndarray] = field(default_factory=dict)
+    block_std: dict[str, np.ndarray] = field(default_factory=dict)
 
     @classmethod
     def from_engine(cls, out: dict, notes: list[str], engine: str) -> "Solution":
-        nav, std = out["nav"], out["std"]
+        """From an engine's output dict, with out["layout"] = {"size": n, block name: offset}."""
+        nav, std, layout = out["nav"], out["std"], out["layout"]
+        optional = [name for name in OPTIONAL_BLOCK_COLUMNS if name in layout]   # layout order, as `extra`
+        estimates = {name: out["extra"][:, 3 * i:3 * i + 3] for i, name in enumerate(optional)}
+        block_std = {name: std[:, layout[name]:layout[name] + 3] for name in optional}
         traj = Trajectory(t_s=nav[:, 0], lat_rad=nav[:, 1], lon_rad=nav[:, 2], height_m=nav[:, 3],
                           vel_ned_m_s=nav[:, 4:7], euler_rad=nav[:, 7:10])
         cov_euler = euler_covariance(traj.euler_rad, out["cov_blocks"][:, 2])
         return cls(trajectory=traj, std_ned_m=std[:, 0:3], std_vel_ned_m_s=std[:, 3:6],
                    std_euler_rad=np.sqrt(np.clip(np.diagonal(cov_euler, axis1=1, axis2=2), 0.0, None)),
                    cov_blocks=out["cov_blocks"], gyro_bias_rad_s=out["bias"][:, 0:3],
-                   accel_bias_m_s2=out["bias"][:, 3:6], std_gyro_bias_rad_s=std[:, 9:12],
-                   std_accel_bias_m_s2=std[:, 12:15], innovations=out["innovations"], notes=notes, engine=engine)
+                   accel_bias_m_s2=out["bias"][:, 3:6], std_gyro_bias_rad_s=std[:, layout["gyro_bias"]:layout["gyro_bias"] + 3],
+                   std_accel_bias_m_s2=std[:, layout["accel_bias"]:layout["accel_bias"] + 3],
+                   innovations=out["innovations"], notes=notes, engine=engine, block_estimates=estimates,
+                   block_std=block_std)
+
+    def columns(self) -> list[str]:
+        """The solution.csv header: SOLUTION_COLUMNS, then each optional block's estimate and 1-sigma."""
+        extra = []
+        for name in self.block_estimates:
+            names = OPTIONAL_BLOCK_COLUMNS[name][0]
+            extra += names + ["std_" + c for c in names]
+        return SOLUTION_COLUMNS + extra
 
     def table(self) -> np.ndarray:
-        """The solution.csv columns (SOLUTION_COLUMNS), in their on-disk units."""
+        """The solution.csv columns (self.columns()), in their on-disk units."""
         from .reference.earth import radii
         traj = self.trajectory
         M, N = np.vectorize(radii)(traj.lat_rad)
@@ -73,14 +98,16 @@ class Solution:
             trajectory_table(traj), std_lat_deg, std_lon_deg, self.std_ned_m[:, 2], self.std_vel_ned_m_s,
             np.degrees(self.std_euler_rad), self.std_ned_m[:, 0:2],
             self.gyro_bias_rad_s * RAD_S_TO_DEG_H, self.accel_bias_m_s2,
-            self.std_gyro_bias_rad_s * RAD_S_TO_DEG_H, self.std_accel_bias_m_s2])
+            self.std_gyro_bias_rad_s * RAD_S_TO_DEG_H, self.std_accel_bias_m_s2,
+            *[a for name in self.block_estimates for a in (self.block_estimates[name] * OPTIONAL_BLOCK_COLUMNS[name][1],
+                                                           self.block_std[name] * OPTIONAL_BLOCK_COLUMNS[name][1])]])
 
     def write(self, folder: str | Path) -> Path:
         """Write solution.csv, innovations.csv and summary.txt into folder."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         with open(folder / "solution.csv", "w", encoding="utf-8") as out:
-            out.write(",".join(SOLUTION_COLUMNS) + "\n")
+            out.write(",".join(self.columns()) + "\n")
             np.savetxt(out, self.table(), delimiter=",", fmt="%.12g")
         with open(folder / "innovations.csv", "w", encoding="utf-8") as out:
             out.write(",".join(INNOVATION_COLUMNS) + "\n")

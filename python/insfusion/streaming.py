@@ -14,7 +14,7 @@ import numpy as np
 from . import geomag
 from .config import Config
 from .dataset import ImuData
-from .engine import initial_covariance
+from .initial_state import BASE_BLOCKS, initial_covariance, quat_from_euler
 from .params import InitialState
 
 
@@ -27,17 +27,18 @@ class Navigator:
                  std_position_m: float | None = None, std_velocity_m_s: float | None = None,
                  std_roll_pitch_rad: float | None = None, std_yaw_rad: float | None = None):
         from . import _core
-        from .engine import quat_from_euler
+        from .engine import state_blocks
         self.config = config or Config.preset("paper")
         flt = self.config.filter
+        lever = None if lever_arm_b_m is None else np.asarray(lever_arm_b_m, float)
+        params = self.config.filter_params(lever)
         P0 = initial_covariance(
-            self.config, std_position_m or flt.std_position_m, std_velocity_m_s or flt.std_velocity_m_s,
+            self.config, state_blocks(params), std_position_m or flt.std_position_m, std_velocity_m_s or flt.std_velocity_m_s,
             std_roll_pitch_rad or math.radians(flt.std_roll_pitch_deg), std_yaw_rad or math.radians(flt.std_yaw_deg))
         init = InitialState(lat_rad=lat_rad, lon_rad=lon_rad, height_m=height_m,
                             vel_n_m_s=np.asarray(vel_ned_m_s, float), q_nb=quat_from_euler(np.asarray(euler_rad, float)),
                             P0=P0)
-        lever = None if lever_arm_b_m is None else np.asarray(lever_arm_b_m, float)
-        self._core = _core.Navigator(self.config.filter_params(lever), init, float(t0_s))
+        self._core = _core.Navigator(params, init, float(t0_s))
         self._start_time_utc = start_time_utc or dt.datetime.now(dt.timezone.utc)
         self._field_refresh_s = field_refresh_s
         self._field_t_s = -math.inf
@@ -78,9 +79,7 @@ class Navigator:
 
 def free_inertial(imu: ImuData, lat_rad, lon_rad, height_m, vel_ned_m_s, q_nb) -> np.ndarray:
     from . import _core
-    from .engine import rates_to_increments
-    inc = np.ascontiguousarray(np.column_stack([imu.t_s, rates_to_increments(imu.t_s, imu.gyro_rad_s),
-                                                rates_to_increments(imu.t_s, imu.accel_m_s2)]))
+    from .increments import imu_increments
     init = InitialState(lat_rad=lat_rad, lon_rad=lon_rad, height_m=height_m, vel_n_m_s=np.asarray(vel_ned_m_s, float),
-                        q_nb=np.asarray(q_nb, float), P0=np.eye(15))
-    return _core.free_inertial(init, inc)
+                        q_nb=np.asarray(q_nb, float), P0=np.eye(BASE_BLOCKS["size"]))
+    return _core.free_inertial(init, imu_increments(imu))

@@ -9,7 +9,7 @@ import insfusion
 from insfusion.alignment import align, find_still_window
 from insfusion.config import Config
 from insfusion.dataset import Dataset, ImuData
-from insfusion.engine import initial_state
+from insfusion.initial_state import BASE_BLOCKS, initial_state
 from insfusion.reference.rotation import dcm_from_quat, euler_from_dcm
 
 SEEDS = (1, 2, 3, 4, 5)
@@ -27,7 +27,7 @@ def sim_runs():
         ds = insfusion.simulate(config, mode="urban", seed=seed, duration_s=120)
         truth = ds.truth
         ds.initial = None
-        init, how = initial_state(ds, config)
+        init, how = initial_state(ds, config, BASE_BLOCKS)
         k = int(np.argmin(np.abs(truth.t_s - ds.imu.t_s[0])))
         est = np.degrees(euler_from_dcm(dcm_from_quat(init.q_nb)))
         err = _wrap_deg(est - np.degrees(truth.euler_rad[k]))

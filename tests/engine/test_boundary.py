@@ -107,6 +107,26 @@ def test_a_toml_file_can_start_from_a_preset(tmp_path):
     assert config.imu.gyro_bias_deg_s == Config.preset("paper").imu.gyro_bias_deg_s
 
 
+def test_the_report_filter_preset_is_paper_with_the_reports_filter(tmp_path):
+    """paper15 starts from paper ([preset] inside a preset) and changes only the filter's
+    magnetometer settings; a wrong value of the new keys names table and key."""
+    paper, report = Config.preset("paper"), Config.preset("paper15")
+    assert report.imu == paper.imu and report.mag == paper.mag and report.gnss == paper.gnss
+    assert (report.filter.mag_fusion, report.filter.mag_bias_states, report.filter.field_error_states) == \
+        ("vector", False, False)
+    assert (paper.filter.mag_fusion, paper.filter.mag_bias_states, paper.filter.field_error_states) == \
+        ("auto", True, True)
+    p = report.filter_params()
+    assert (p.mag_fusion, p.mag_dip_gate_rad, p.mag_nis_gate, p.mag_heading_nis_gate) == (0, 0.0, 0.0, 0.0)
+    path = tmp_path / "bad.toml"
+    path.write_text('[filter]\nmag_fusion = "both"\n')
+    with pytest.raises(ConfigError, match=r"\[filter\] mag_fusion: expected one of auto, vector, heading"):
+        Config.from_toml(path)
+    path.write_text("[mag]\nfield_error_sigma_nT = [137, 89]\n")
+    with pytest.raises(ConfigError, match=r"\[mag\] field_error_sigma_nT: expected a list of 3"):
+        Config.from_toml(path)
+
+
 def test_in_memory_dataset_with_bad_arrays_is_rejected_before_the_engine(folder):
     ds = read_dataset(folder)
     ds.imu = ImuData(ds.imu.t_s, ds.imu.gyro_rad_s[:, :2], ds.imu.accel_m_s2)
@@ -139,7 +159,7 @@ def test_cli_run_writes_the_solution(folder, tmp_path):
 
 def test_horizontal_only_gnss_velocity_is_used_with_an_uninformative_vertical(folder):
     """NMEA gives north/east velocity only: the update must use them and learn nothing vertical."""
-    from insfusion.engine import UNKNOWN_VELOCITY_STD_M_S, gnss_array
+    from insfusion.gnss_noise import UNKNOWN_VELOCITY_STD_M_S, gnss_array
     ds = read_dataset(folder)
     ds.gnss.vel_ned_m_s[:, 2] = np.nan
     rows = gnss_array(ds, Config.preset("paper"))

@@ -124,9 +124,16 @@ def test_both_engines_agree_through_the_public_api():
 def test_without_magnetometer_the_summary_says_so_and_heading_sigma_grows():
     config = insfusion.Config.preset("paper")
     ds = insfusion.simulate(config, mode="static", seed=7, duration_s=60.0)
-    with_mag = insfusion.run(ds, config)
     ds_no_mag = dataclasses.replace(ds, mag=None)
     without = insfusion.run(ds_no_mag, config)
     assert any("no magnetometer" in line for line in without.notes)
-    # At rest heading is observable only through the magnetometer.
-    assert without.std_euler_rad[-1, 2] > 5.0 * with_mag.std_euler_rad[-1, 2]
+    # At rest heading is observable only through the magnetometer, once its hard iron is known:
+    # a calibrated magnetometer (1 uT prior) steers the heading from the first sample ...
+    calibrated = insfusion.run(dataclasses.replace(ds, mag=dataclasses.replace(ds.mag, calibrated=True)),
+                               config)
+    assert without.std_euler_rad[-1, 2] > 5.0 * calibrated.std_euler_rad[-1, 2]
+    # ... an uncalibrated one (10 uT prior) never leaves the learning phase at rest (docs/algorithm.md
+    # §5a step 0: a vehicle at rest tells nothing of its hard iron), and says so
+    uncalibrated = insfusion.run(ds, config)
+    np.testing.assert_allclose(uncalibrated.std_euler_rad[-1, 2], without.std_euler_rad[-1, 2], rtol=0.01)
+    assert any("the attitude never used it" in line for line in uncalibrated.notes)

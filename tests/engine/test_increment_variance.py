@@ -10,7 +10,8 @@ import pytest
 
 import insfusion
 from insfusion.dataset import DatasetError, ImuData
-from insfusion.engine import prepare, rates_to_increments
+from insfusion.engine import prepare
+from insfusion.increments import rates_to_increments
 from insfusion.evaluation.consistency import nees_bounds, quadratic_form
 from insfusion.evaluation.errors import attitude_phi
 from insfusion.increment_variance import clipped_std, increment_variance, unlogged_motion_std
@@ -110,7 +111,10 @@ def _attitude_nees_with_dropped_samples(seed: int, gap_noise: bool) -> np.ndarra
     for start in rng.choice(np.arange(2000, n - 500), 60, replace=False):
         keep[start:start + rng.integers(2, 8)] = False
     ds.imu = ImuData(ds.imu.t_s[keep], ds.imu.gyro_rad_s[keep], ds.imu.accel_m_s2[keep])
-    config = CONSUMER.replace(filter=dataclasses.replace(CONSUMER.filter, imu_gap_noise=gap_noise))
+    # the report's 15 states: the hard-iron learning phase of the default filter would leave the
+    # heading to its wide prior over the first 30 s, whose NEES then says nothing of the gaps
+    config = CONSUMER.replace(filter=dataclasses.replace(CONSUMER.filter, imu_gap_noise=gap_noise,
+                                                         mag_bias_states=False, field_error_states=False))
     sol = insfusion.run(ds, config)
     t = sol.trajectory.t_s
     k = np.searchsorted(t, CHECK_TIMES_S)

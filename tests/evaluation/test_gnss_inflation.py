@@ -6,7 +6,7 @@ import pytest
 
 from insfusion import Config, simulate
 from insfusion.config import ConfigError
-from insfusion.engine import correlated_inflation, gnss_array
+from insfusion.gnss_noise import correlated_inflation, gnss_array
 from insfusion.evaluation.subsystems import gnss_errors
 
 

@@ -13,7 +13,7 @@ import pytest
 import insfusion
 from insfusion.alignment import align
 from insfusion.config import Config
-from insfusion.params import KIND_GNSS_POSITION, KIND_MAG, STATUS_GATED, STATUS_USED
+from insfusion.params import (KIND_GNSS_POSITION, KIND_MAG, KIND_MAG_HEADING, KIND_MAG_MAGNITUDE, STATUS_USED)
 
 ROOT = Path(__file__).resolve().parents[2]
 LOGS = ROOT / "tests" / "data" / "logs"
@@ -66,7 +66,7 @@ def cube():
 
 def test_cubeorange_alignment_rejects_magnetometer(cube):
     config = _config()
-    from insfusion.engine import model_field_at
+    from insfusion.model_field import model_field_at
     a = align(cube, config, model_field_at(cube, cube.imu.t_s[:1])[0])
     assert a.mag_usable is False and a.heading_source == "none"
     assert any("NOT USABLE" in n and "gate" in n for n in a.notes)
@@ -76,13 +76,21 @@ def test_cubeorange_alignment_rejects_magnetometer(cube):
     assert np.all(np.abs(np.degrees(a.euler_rad[:2]) - ref) < 1.0), (np.degrees(a.euler_rad[:2]), ref)
 
 
-def test_cubeorange_magnetometer_gated_and_said(cube):
+def test_cubeorange_magnetometer_never_steers_the_attitude_and_said(cube):
+    """0.86 of the model's strength and its dip 80 deg off. PX4's vehicle_magnetometer is
+    calibrated, so the hard-iron prior is small and the checks apply from the start: the
+    magnitude check and the dip check reject every sample, none reaches the attitude, and the
+    summary says so."""
     sol = insfusion.run(cube, _config())
-    inn = sol.innovations[sol.innovations[:, 1] == KIND_MAG]
-    gated = int(np.sum(inn[:, 2] == STATUS_GATED))
-    assert gated >= 0.9 * inn.shape[0]
+    inn = sol.innovations
+    mag = np.isin(inn[:, 1], [KIND_MAG, KIND_MAG_HEADING, KIND_MAG_MAGNITUDE])
+    assert mag.sum() >= 300
+    steering = np.isin(inn[:, 1], [KIND_MAG, KIND_MAG_HEADING]) & (inn[:, 2] == STATUS_USED)
+    assert not steering.any()
     text = "\n".join(sol.notes)
-    assert "magnitude gate" in text and "NOT USABLE" in text and "0.86" in text
+    assert "NOT USABLE" in text and "0.86" in text
+    assert "the attitude never used it (every sample failed the checks above)" in text
+    assert "305 by the dip check" in text    # its dip is 80 deg off the model's
 
 
 def test_cubeorange_roll_pitch_without_magnetometer(cube):
@@ -94,14 +102,14 @@ def test_cubeorange_roll_pitch_without_magnetometer(cube):
 
 
 def test_cubeorange_roll_pitch_default_run(cube):
-    """The 6 of 319 samples that pass the +-10 % magnitude gate point ~80 deg off the model's dip;
-    the magnetometer NIS gate ([filter] mag_nis_gate) must reject them, or they pull roll/pitch
-    by tens of degrees."""
+    """The samples that pass the +-10 % magnitude check point ~80 deg off the model's dip; the
+    dip check ([filter] mag_dip_gate_deg) rejects them (used, they pull roll/pitch by tens of
+    degrees), and roll/pitch stay within 1 deg of PX4's."""
     sol = insfusion.run(cube, _config())
     d, _ = _rp_diff_deg(sol, cube.orientation)
     assert np.max(np.abs(d)) < 1.0
-    mag = sol.innovations[sol.innovations[:, 1] == 2]
-    assert np.sum(mag[:, 2] == 1) == 0, "no CubeOrange magnetometer sample may be used"
+    mag = sol.innovations[np.isin(sol.innovations[:, 1], [KIND_MAG, KIND_MAG_HEADING])]
+    assert np.sum(mag[:, 2] == STATUS_USED) == 0, "no CubeOrange magnetometer sample may be used"
 
 
 # --- FMU-v5: still 0 .. 1.2 s, moved and shaken to 7.6 s, still after; PX4 attitude from 3.4 s --
@@ -113,7 +121,7 @@ def fmu():
 
 
 def test_fmuv5_aligns_on_the_first_still_stretch(fmu):
-    from insfusion.engine import model_field_at
+    from insfusion.model_field import model_field_at
     a = align(fmu, _config(), model_field_at(fmu, fmu.imu.t_s[:1])[0])
     assert a.still is not None and a.still[0] == fmu.imu.t_s[0] and a.still[1] < 1.6
     assert a.heading_source == "magnetometer" and a.mag_usable
@@ -233,4 +241,4 @@ def test_cli_run_writes_solution_and_summary(tmp_path, name, extra):
         # the consumer preset's IMU is ~15x quieter than this one: the measured noise is used
         assert "IMU white noise used" in summary and "WARNING" not in summary
     if name == CUBE:
-        assert "magnitude gate" in summary and "NOT USABLE" in summary
+        assert "the attitude never used it" in summary and "NOT USABLE" in summary

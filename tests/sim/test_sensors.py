@@ -157,3 +157,43 @@ def test_gnss_outages_outliers_lever_arm_and_reported_sigma():
     err = np.hypot((ds.gnss.lat_rad - ref.gnss.lat_rad) * 6.37e6,
                    (ds.gnss.lon_rad - ref.gnss.lon_rad) * 6.39e6 * np.cos(lat))
     assert 0.01 < np.mean(err > 30.0) < 0.1
+
+
+def test_scale_factor_errors_scale_the_true_output_and_change_no_other_draw():
+    spec = dataclasses.replace(Config.preset("paper").imu, gyro_scale_ppm=500.0, accel_scale_ppm=800.0)
+    scales = np.array([imu_errors(spec, 2, np.random.default_rng(s)).gyro_scale for s in range(800)])
+    assert np.std(scales, axis=0) == pytest.approx([500e-6] * 3, rel=0.1)
+    from insfusion.sim.sensors import measure_imu
+    e = imu_errors(spec, 3, np.random.default_rng(9))
+    gyro, accel = measure_imu(e, np.full((3, 3), 0.5), np.full((3, 3), -9.8))
+    assert np.allclose(gyro, 0.5 * (1 + e.gyro_scale) + e.gyro)
+    assert np.allclose(accel, -9.8 * (1 + e.accel_scale) + e.accel)
+    # drawn after the others: the additive errors of a seed are those without scale factors
+    plain = imu_errors(Config.preset("paper").imu, 3, np.random.default_rng(9))
+    assert np.array_equal(plain.gyro, e.gyro) and np.array_equal(plain.accel_white, e.accel_white)
+
+
+def test_field_model_error_offsets_the_simulated_field():
+    """[mag] field_error_nT adds a fixed NED offset to the model's field; field_error_draw adds a
+    draw from field_error_sigma_nT per seed (and leaves the other sensors' noise as it was)."""
+    base = Config.preset("paper")
+    clean = _sim(base, error_free=True, mode="static", seed=3, duration_s=2.0)
+    off = base.replace(mag=dataclasses.replace(base.mag, field_error_nT=(0.0, 0.0, 300.0)))
+    shifted = _sim(off, error_free=True, mode="static", seed=3, duration_s=2.0)
+    # static and level: body z is down, so the whole offset shows on z
+    d = shifted.mag.field_b_T - clean.mag.field_b_T
+    assert np.allclose(d, [0.0, 0.0, 300e-9], atol=2e-10)
+    assert any("differs from the geomagnetic model" in n for n in shifted.notes)
+    drawn = base.replace(mag=dataclasses.replace(base.mag, field_error_draw=True))
+    offsets = []
+    for seed in range(200):
+        ds = _sim(drawn, error_free=True, mode="static", seed=seed, duration_s=0.02)
+        ref = _sim(base, error_free=True, mode="static", seed=seed, duration_s=0.02)
+        offsets.append(ds.mag.field_b_T[0] - ref.mag.field_b_T[0])
+    sd = np.std(offsets, axis=0)
+    # level at rest, body x along the start yaw (north): (N, E, D) -> (x, y, z)
+    assert sd == pytest.approx([137e-9, 89e-9, 141e-9], rel=0.15)
+    ds = _sim(drawn, mode="urban", seed=5, duration_s=5.0)
+    ref = _sim(base, mode="urban", seed=5, duration_s=5.0)
+    assert np.array_equal(ds.imu.gyro_rad_s, ref.imu.gyro_rad_s)
+    assert np.array_equal(ds.gnss.lat_rad, ref.gnss.lat_rad)

@@ -17,6 +17,20 @@ def _config(args):
     return Config.preset(args.preset)
 
 
+REPORT_FILTER = "report_15_state"   # the report's own filter, beside the default (its JSON key and column)
+
+
+def report_filter(config):
+    """The report's exact filter on config's sensors: the [filter] table of preset paper15 (15
+    states, 3-axis magnetometer against the model taken as exact, the +-10 % gate only)."""
+    import tomllib
+    from importlib import resources
+    from ..config import Config
+    text = resources.files("insfusion.presets").joinpath("paper15.toml").read_text("utf-8")
+    return Config.from_dict({"filter": tomllib.loads(text)["filter"]}, source=f"{config.name}+paper15 filter",
+                            base=config)
+
+
 def _write_json(path: str, data: dict) -> None:
     from .report import table_json
     Path(path).parent.mkdir(parents=True, exist_ok=True)
@@ -36,14 +50,17 @@ def cmd_reproduce(args) -> int:
         raise ValueError(f"--modes: unknown mode(s) {', '.join(unknown)}; known: {', '.join(MODES)}")
     if args.jobs is not None and args.jobs < 1:
         raise ValueError(f"--jobs: expected at least 1, got {args.jobs}")
+    compare = {} if args.no_compare else {REPORT_FILTER: report_filter(config)}
     table = run_study(config, modes, args.runs, duration_s=args.duration, jobs=args.jobs,
                       scheduler=args.scheduler, seed0=args.seed, skip_s=args.skip,
-                      series=bool(args.report), progress=not args.quiet)
+                      series=bool(args.report), progress=not args.quiet, compare=compare)
     print(f"insfusion reproduce: configuration {config.name}, {args.runs} run(s) x {len(modes)} mode(s) "
           f"({', '.join(modes)}), {table['elapsed_s']:.1f} s")
     print(side_by_side(table))
     print(nees_text(table["nees"]))
     print(nis_text(table["nis"]))
+    for name, c in table["compare"].items():
+        print(nees_text(c["nees"], name))
     if args.report:
         print(f"wrote {write_study_report(table, args.report, config.name)}")
     if args.json:

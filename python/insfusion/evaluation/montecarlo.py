@@ -2,7 +2,8 @@
 and evaluated against its truth (integrated, GNSS alone, INS alone, NEES, NIS).
 
 Seeds: run r of mode number m (in the order given) uses seed0 + 1000 m + r, so every run has its
-own route, sensor errors and initial error. Runs go to local processes
+own route, sensor errors and initial error. Other filters (`compare`: name -> Config, same
+sensors) can run on the very same simulated data, for a side-by-side on identical inputs. Runs go to local processes
 (concurrent.futures.ProcessPoolExecutor, `jobs` workers) or, with `scheduler="tcp://host:port"`,
 to a Dask cluster (dask.distributed, the optional extra `insfusion[dask]`). A worker sends back
 only summaries and, for the first run of each mode, decimated series for the report.
@@ -19,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import Config
+from ..params import KIND_MAG
 from .consistency import average_nis, nees, nis_by_sensor, summarize_nees
 from .errors import nav_errors
 from .metrics import average_runs, metrics_from_errors, rms_table
@@ -36,6 +38,7 @@ class Task:
     duration_s: float | None
     skip_s: float = 0.0
     series: bool = False
+    compare: tuple[tuple[str, Config], ...] = ()   # other filters run on the same data
 
 
 def seeds_for(modes: list[str], runs: int, seed0: int = 1) -> list[tuple[str, int]]:
@@ -52,14 +55,18 @@ def run_task(task: Task) -> dict:
     t0 = time.perf_counter()
     config = task.config
     ds = simulate(config, mode=task.mode, seed=task.seed, duration_s=task.duration_s)
-    sol = run(ds, config)
-    err = nav_errors(sol.trajectory, ds.truth)
-    out = {"mode": task.mode, "seed": task.seed, "metrics": metrics_from_errors(err, task.skip_s)}
-    ne = nees(err, sol.cov_blocks)
     step = max(int(round(config.imu.rate_hz / config.gnss.rate_hz)), 1)   # NEES kept at the GNSS rate
-    out["nees"] = {k: v[::step] for k, v in ne.items()}
-    out["nees_t_s"] = err.t_s[::step]
-    out["nis"] = nis_by_sensor(sol.innovations)
+
+    def evaluate(filter_config: Config):
+        sol = run(ds, filter_config)
+        err = nav_errors(sol.trajectory, ds.truth)
+        ne = nees(err, sol.cov_blocks)
+        return sol, err, ne, {"metrics": metrics_from_errors(err, task.skip_s),
+                              "nees": {k: v[::step] for k, v in ne.items()}, "nis": nis_by_sensor(sol.innovations)}
+
+    sol, err, ne, own = evaluate(config)
+    out = {"mode": task.mode, "seed": task.seed, **own, "nees_t_s": err.t_s[::step]}
+    out["compare"] = {name: evaluate(other)[3] for name, other in task.compare}
     g = gnss_errors(ds)
     out["gnss_metrics"] = None if g is None else metrics_from_errors(g, task.skip_s, GNSS_KEYS)
     ins = ins_only_trajectory(ds, config)
@@ -74,7 +81,7 @@ def run_task(task: Task) -> dict:
         k = np.clip(match_idx, 0, ds.imu.t_s.size - 1)
         s = slice(None, None, step)
         inn = sol.innovations
-        keep = (inn[:, 1] != 2) | (np.arange(inn.shape[0]) % step == 0)
+        keep = (inn[:, 1] < KIND_MAG) | (np.arange(inn.shape[0]) % step == 0)   # magnetometer decimated
         out["series"] = run_series(
             err, sol.trajectory, ds.truth, sol.std_ned_m, sol.std_vel_ned_m_s, sol.std_euler_rad, step=step,
             gyro_bias_deg_h=np.degrees(sol.gyro_bias_rad_s[s]) * 3600.0,
@@ -147,8 +154,9 @@ def _execute(tasks: list[Task], jobs: int, scheduler: str | None, progress: Prog
 
 def run_study(config: Config, modes: list[str], runs: int, duration_s: float | None = None, jobs: int | None = None,
               scheduler: str | None = None, seed0: int = 1, skip_s: float = 0.0, series: bool = True,
-              progress: bool = True) -> dict:
-    """The whole study: returns the table dict (see `aggregate`) plus the runs' results under "results"."""
+              progress: bool = True, compare: dict[str, Config] | None = None) -> dict:
+    """The whole study: returns the table dict (see `aggregate`) plus the runs' results under "results".
+    `compare` runs other filters on the same simulated data (their rows under table["compare"])."""
     if runs < 1:
         raise ValueError(f"runs: expected at least 1, got {runs}")
     if not modes:
@@ -157,7 +165,8 @@ def run_study(config: Config, modes: list[str], runs: int, duration_s: float | N
     first = set()
     tasks = []
     for mode, seed in seeds_for(modes, runs, seed0):
-        tasks.append(Task(config, mode, seed, duration_s, skip_s, series and mode not in first))
+        tasks.append(Task(config, mode, seed, duration_s, skip_s, series and mode not in first,
+                          tuple((compare or {}).items())))
         first.add(mode)
     t0 = time.perf_counter()
     results = _execute(tasks, jobs, scheduler, Progress(len(tasks), enabled=progress))
@@ -183,7 +192,12 @@ def aggregate(results: list[dict], modes: list[str], runs: int) -> dict:
     for key in {k for r in results for k in r["ins_growth_m"]}:
         growth[key] = float(np.mean([r["ins_growth_m"][key] for r in results if key in r["ins_growth_m"]]))
     per_mode = {m: rms_table(average_runs([r["metrics"] for r in results if r["mode"] == m])) for m in modes}
+    compare = {name: {"rms": _rows([r["compare"][name]["metrics"] for r in results])["rms"],
+                      "nees": summarize_nees([r["compare"][name]["nees"] for r in results]),
+                      "nis": average_nis([r["compare"][name]["nis"] for r in results])}
+               for name in (results[0].get("compare", {}) if results else {})}
     return {"paper": dict(PAPER_TABLE1), "insfusion": integ["rms"], "gnss_only": gnss["rms"], "ins_only": ins["rms"],
+            "compare": compare,
             "nees": summarize_nees([r["nees"] for r in results]), "nis": average_nis([r["nis"] for r in results]),
             "runs": runs, "modes": list(modes), "per_mode": per_mode,
             "statistics": {"insfusion": integ["stats"], "gnss_only": gnss["stats"], "ins_only": ins["stats"]},

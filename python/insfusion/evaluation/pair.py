@@ -37,7 +37,8 @@ def load_pair(solution: str | Path, truth: str | Path):
     inn_path = sol_path.parent / "innovations.csv"
     inn = None
     if inn_path.is_file():
-        c = read_csv_columns(inn_path, list(INNOVATION_COLUMNS))
+        # z, S and nis are NaN where a record has none (stale, or the unused rows of a 1-row block)
+        c = read_csv_columns(inn_path, list(INNOVATION_COLUMNS[:3]), list(INNOVATION_COLUMNS[3:]))
         inn = np.column_stack([c[k] for k in INNOVATION_COLUMNS])
     return est, ref, cols, inn
 

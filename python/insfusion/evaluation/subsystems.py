@@ -48,10 +48,10 @@ def gnss_errors(ds: Dataset, truth: Trajectory | None = None) -> NavErrors | Non
 
 
 def ins_only_trajectory(ds: Dataset, config: Config) -> Trajectory:
-    """Free inertial navigation from the filter's own initial state (engine.initial_state)."""
+    """Free inertial navigation from the filter's own initial state (initial_state.py)."""
     from .. import free_inertial
-    from ..engine import initial_state
-    init, _ = initial_state(ds, config)
+    from ..initial_state import BASE_BLOCKS, initial_state
+    init, _ = initial_state(ds, config, BASE_BLOCKS)
     nav = np.asarray(free_inertial(ds.imu, init.lat_rad, init.lon_rad, init.height_m, init.vel_n_m_s, init.q_nb))
     return Trajectory(t_s=nav[:, 0], lat_rad=nav[:, 1], lon_rad=nav[:, 2], height_m=nav[:, 3],
                       vel_ned_m_s=nav[:, 4:7], euler_rad=nav[:, 7:10])

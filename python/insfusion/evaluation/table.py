@@ -20,9 +20,11 @@ def _fmt(v, key: str) -> str:
 
 
 def side_by_side(table: dict, markdown: bool = False) -> str:
-    """Rows: Table 1 quantities; columns: report, insfusion, GNSS alone, INS alone."""
-    cols = [("report (Table 1)", table["paper"]), ("insfusion", table["insfusion"]),
-            ("GNSS alone", table.get("gnss_only", {})), ("INS alone", table.get("ins_only", {}))]
+    """Rows: Table 1 quantities; columns: report, insfusion, the filters compared on the same data
+    (e.g. the report's own 15-state filter), GNSS alone, INS alone."""
+    cols = [("report (Table 1)", table["paper"]), ("insfusion", table["insfusion"])]
+    cols += [(name, c["rms"]) for name, c in table.get("compare", {}).items()]
+    cols += [("GNSS alone", table.get("gnss_only", {})), ("INS alone", table.get("ins_only", {}))]
     head = ["quantity (RMS)"] + [c for c, _ in cols]
     rows = [[LABELS[k]] + [_fmt(t.get(k), k) for _, t in cols] for k in TABLE_KEYS]
     if markdown:
@@ -34,9 +36,10 @@ def side_by_side(table: dict, markdown: bool = False) -> str:
     return "\n".join([fmt(head), fmt(["-" * w for w in widths])] + [fmt(r) for r in rows])
 
 
-def nees_text(nees: dict) -> str:
+def nees_text(nees: dict, label: str = "") -> str:
     lo, hi = nees["bounds_95"]
-    parts = [f"NEES (3 dof, average of {nees['runs']} runs per epoch; 95 % bounds {lo:.2f}-{hi:.2f}):"]
+    parts = [f"NEES{' of ' + label if label else ''} (3 dof, average of {nees['runs']} runs per epoch; 95 % bounds "
+             f"{lo:.2f}-{hi:.2f}):"]
     for b in ("position", "velocity", "attitude"):
         if b in nees:
             v = nees[b]

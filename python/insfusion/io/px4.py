@@ -309,7 +309,8 @@ def read_px4(path: str | Path, *, imu_topic: str = "auto", gps_topic: str = "aut
         if not ok.all():
             notes.append(f"px4: {int((~ok).sum())} {name} samples dropped: not finite")
         order = np.argsort(tm[ok], kind="stable")
-        mag = MagData(t_s=rel(tm[ok][order]), field_b_T=field_ga[ok][order] * GAUSS_TO_TESLA)
+        mag = MagData(t_s=rel(tm[ok][order]), field_b_T=field_ga[ok][order] * GAUSS_TO_TESLA,
+                      calibrated=name == "vehicle_magnetometer")
         notes.append("px4: " + rate_line(f"magnetometer ({name})", mag.t_s))
         break
     if mag is None and mag_topic != "none":

@@ -2,8 +2,9 @@
 
 Steps: the route (a built-in mode drawn from the seed, a route file, or segments given in
 Python) -> the true trajectory and the exact true IMU outputs on the IMU grid (trajectory.py)
--> IMU errors (sensors.py) -> the WMM field along the true trajectory at the scenario's date and
-the magnetometer (geomag.py, sensors.py) -> GNSS fixes of the antenna (gnss.py) -> the
+-> IMU errors (sensors.py) -> the WMM field along the true trajectory at the scenario's date, plus
+the field-model error of [mag] field_error_nT / field_error_draw, and the magnetometer
+(geomag.py, sensors.py) -> GNSS fixes of the antenna (gnss.py) -> the
 initial state handed to the filter: the truth at t = 0 perturbed by one draw of the
 configuration's initial 1-sigma (position and velocity per NED axis, attitude as a rotation
 vector phi in NED with 1-sigma (roll_pitch, roll_pitch, yaw): C_nb_hat = exp(-[phi x]) C_nb),
@@ -29,10 +30,10 @@ from .gnss import measure_gnss
 from .modes import MODES, build_route
 from .rotations import dcm_from_euler, dcm_from_rotvec, euler_from_dcm
 from .route import Route, Segment, compile_route, read_route
-from .sensors import imu_errors, measure_mag
+from .sensors import imu_errors, measure_imu, measure_mag
 from .trajectory import Truth, Vehicle, generate_truth
 
-STREAMS = ("route", "imu", "mag", "gnss", "initial")
+STREAMS = ("route", "imu", "mag", "gnss", "initial", "field")  # a new stream goes last: the others stay
 FIELD_STEP_S = 1.0    # the WMM field is evaluated along the route every FIELD_STEP_S, then interpolated
 
 
@@ -81,6 +82,15 @@ def field_along(truth: Truth, t_s: np.ndarray, start: dt.datetime) -> np.ndarray
     return np.column_stack([np.interp(t_s, knots, field[:, i]) for i in range(3)])
 
 
+def field_model_error(config: Config, rng: np.random.Generator) -> np.ndarray:
+    """The true field minus the model's (3,) NED tesla: [mag] field_error_nT, plus a draw from
+    field_error_sigma_nT (the model's published uncertainty) with field_error_draw."""
+    mag = config.mag
+    error = np.asarray(mag.field_error_nT, float) * 1e-9
+    draw = rng.standard_normal(3) * np.asarray(mag.field_error_sigma_nT, float) * 1e-9
+    return error + draw if mag.field_error_draw else error
+
+
 def _initial_state(config: Config, truth: Truth, rng: np.random.Generator) -> InitialState:
     f = config.filter
     sp, sv = f.std_position_m, f.std_velocity_m_s
@@ -116,12 +126,13 @@ def simulate(config: Config, mode: str | None = None, seed: int = 0, duration_s:
     errors = imu_errors(config.imu, n, streams["imu"], sim.markov_start_stationary)
     gyro, accel = truth.gyro_rad_s, truth.accel_m_s2
     if not sim.error_free:
-        gyro, accel = gyro + errors.gyro, accel + errors.accel
+        gyro, accel = measure_imu(errors, gyro, accel)
     imu = ImuData(t_s=truth.t_s, gyro_rad_s=gyro, accel_m_s2=accel)
 
     mag_t = np.arange(int(math.floor(duration * config.mag.rate_hz + 1e-9)) + 1) / config.mag.rate_hz
     _, _, _, kin = truth.state_at(mag_t)
-    field_n = field_along(truth, mag_t, start)
+    field_error_n = field_model_error(config, streams["field"])
+    field_n = field_along(truth, mag_t, start) + field_error_n
     mag = MagData(t_s=mag_t, field_b_T=measure_mag(config.mag, mag_t, kin.c_nb, field_n, streams["mag"],
                                                    sim.error_free))
 
@@ -135,5 +146,8 @@ def simulate(config: Config, mode: str | None = None, seed: int = 0, duration_s:
     notes = [f"simulated: {origin}, seed {seed}, {duration:g} s, IMU {fs:g} Hz, GNSS {config.gnss.rate_hz:g} Hz, "
              f"magnetometer {config.mag.rate_hz:g} Hz, preset {config.name}"
              + (", error-free sensors" if sim.error_free else "")]
+    if np.any(field_error_n):
+        notes.append("simulated field differs from the geomagnetic model by "
+                     f"({', '.join(f'{v * 1e9:.0f}' for v in field_error_n)}) nT N, E, D")
     return Dataset(imu=imu, start_time_utc=start, gnss=gnss, mag=mag, truth=reference, lever_arm_b_m=lever,
                    initial=initial, source=f"simulate:{origin.replace(' ', '=')}:seed={seed}", notes=notes)

@@ -1,8 +1,9 @@
 """IMU and magnetometer measurement models (measured = true + errors, DESIGN.md §2).
 
 IMU, per axis (accelerometer in m/s^2, gyro in rad/s):
-    y_k = (mean true output over (t_{k-1}, t_k]) + b + x_k + w_k
-with b a random constant (turn-on bias, 1-sigma *_bias_*), x_k a first-order Gauss-Markov
+    y_k = (1 + s) (mean true output over (t_{k-1}, t_k]) + b + x_k + w_k
+with s a random constant scale-factor error (1-sigma *_scale_ppm), b a random constant
+(turn-on bias, 1-sigma *_bias_*), x_k a first-order Gauss-Markov
 drift at t_k (1-sigma *_markov_sigma_*, correlation time *_markov_time_s; the drift changes by
 parts in 1e6 of itself within one sample, so its value at t_k stands for the interval) and w_k
 white with the configured per-sample sigma at the IMU rate.
@@ -30,13 +31,16 @@ UT = 1e-6
 
 @dataclass
 class ImuErrors:
-    """The realized IMU errors (n, 3) per component; total = bias + markov + white."""
+    """The realized IMU errors (n, 3) per component; additive total = bias + markov + white, and
+    the scale-factor errors (3,)."""
     gyro_bias: np.ndarray
     gyro_markov: np.ndarray
     gyro_white: np.ndarray
     accel_bias: np.ndarray
     accel_markov: np.ndarray
     accel_white: np.ndarray
+    gyro_scale: np.ndarray
+    accel_scale: np.ndarray
 
     @property
     def gyro(self) -> np.ndarray:
@@ -60,7 +64,16 @@ def imu_errors(spec: ImuSpec, n: int, rng: np.random.Generator, stationary: bool
     am = processes.gauss_markov(rng, n, dt, spec.accel_markov_sigma_m_s2, spec.accel_markov_time_s,
                                 stationary=stationary)
     aw = processes.white(rng, n, spec.accel_white_m_s2)
-    return ImuErrors(np.broadcast_to(gb, (n, 3)), gm, gw, np.broadcast_to(ab, (n, 3)), am, aw)
+    # drawn last, so that adding them changed none of the draws before
+    gs = processes.random_constant(rng, spec.gyro_scale_ppm * 1e-6)
+    as_ = processes.random_constant(rng, spec.accel_scale_ppm * 1e-6)
+    return ImuErrors(np.broadcast_to(gb, (n, 3)), gm, gw, np.broadcast_to(ab, (n, 3)), am, aw, gs, as_)
+
+
+def measure_imu(errors: ImuErrors, gyro_rad_s: np.ndarray, accel_m_s2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The measured (gyro, accel) from the true mean outputs: (1 + s) y + b + x + w."""
+    return (gyro_rad_s * (1.0 + errors.gyro_scale) + errors.gyro,
+            accel_m_s2 * (1.0 + errors.accel_scale) + errors.accel)
 
 
 def soft_iron_matrix(spec: MagSpec) -> np.ndarray:

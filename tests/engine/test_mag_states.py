@@ -1,0 +1,100 @@
+"""The magnetometer against a field that is not the model's (docs/algorithm.md §0.1, §5a): the
+default filter (hard-iron and field-error states, learning phase, auto fusion) against the
+report's 15-state filter (preset paper15), on simulated data whose field departs from the model
+as the real one does. Short runs; the 30-minute Monte Carlo is tools/mag_study.py (README)."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+import insfusion
+from insfusion import Config
+from insfusion.evaluation.consistency import nees
+from insfusion.evaluation.errors import nav_errors
+from insfusion.params import KIND_MAG, KIND_MAG_MAGNITUDE, STATUS_USED
+from insfusion.solution import OPTIONAL_BLOCK_COLUMNS
+
+SKIP_S = 300.0
+
+
+def _simulate(seed, duration_s=900.0, **mag):
+    c = Config.preset("paper")
+    return insfusion.simulate(c.replace(mag=dataclasses.replace(c.mag, **mag)), mode="urban", seed=seed,
+                              duration_s=duration_s)
+
+
+def _late_attitude_nees(ds, preset):
+    sol = insfusion.run(ds, Config.preset(preset))
+    err = nav_errors(sol.trajectory, ds.truth)
+    late = err.t_s >= err.t_s[0] + SKIP_S
+    return float(np.mean(nees(err, sol.cov_blocks)["attitude"][late])), sol, err
+
+
+@pytest.fixture(scope="module")
+def vertical_offset_runs():
+    return [_simulate(seed, field_error_nT=(0.0, 0.0, 300.0)) for seed in (1, 2)]
+
+
+def test_a_vertical_field_error_makes_the_report_filter_overconfident_not_the_default(vertical_offset_runs):
+    """0.3 uT down (2 sigma of WMM's vertical error): the 15-state filter forces it into the tilt
+    and claims a 1-sigma that does not cover it; the default estimates the model's error."""
+    report = [_late_attitude_nees(ds, "paper15")[0] for ds in vertical_offset_runs]
+    default = [_late_attitude_nees(ds, "paper")[0] for ds in vertical_offset_runs]
+    # 3 dof: a consistent filter averages 3 (2 runs x 600 epochs/s of correlated errors: a wide margin)
+    assert np.mean(default) < 4.5, default
+    assert np.mean(report) > 8.0, report
+
+
+def test_the_field_error_block_follows_the_offset(vertical_offset_runs):
+    sol = insfusion.run(vertical_offset_runs[0], Config.preset("paper"))
+    est, sd = sol.block_estimates["field_error"][-1], sol.block_std["field_error"][-1]
+    # the vertical model error and a z hard iron are one for a car that stays level: the down
+    # estimate is allowed the z hard iron's 1-sigma as well as its own
+    assert abs(est[2] - 300e-9) < 3.0 * sd[2] + 3.0 * sol.block_std["mag_bias"][-1, 2]
+    assert np.all(np.abs(est[:2]) < 3.0 * sd[:2])
+
+
+def test_a_5_uT_hard_iron_is_learned_and_the_magnetometer_used():
+    ds = _simulate(3, hard_iron_uT=(3.0, -3.5, 2.0))
+    sol = insfusion.run(ds, Config.preset("paper"))
+    inn = sol.innovations
+    late = inn[:, 0] >= SKIP_S
+    vector = late & (inn[:, 1] == KIND_MAG)
+    assert np.mean(inn[vector, 2] == STATUS_USED) > 0.95 and vector.sum() > 0.9 * (ds.mag.t_s >= SKIP_S).sum()
+    # it learned from the field strength first, then steered the attitude
+    assert np.any((inn[:, 1] == KIND_MAG_MAGNITUDE) & (inn[:, 2] == STATUS_USED))
+    b, sd = sol.block_estimates["mag_bias"][-1], sol.block_std["mag_bias"][-1]
+    # x and y turn with the car and are learned; z is one with the vertical model error for a car
+    assert np.all(np.abs(b[:2] - [3e-6, -3.5e-6]) < 3.0 * sd[:2])
+    assert np.all(sd[:2] < 0.3e-6)
+    # the heading after the learning is as good as without the hard iron (same seed)
+    clean = insfusion.run(_simulate(3), Config.preset("paper"))
+    def late_heading(s):
+        e = nav_errors(s.trajectory, ds.truth)
+        k = e.t_s >= SKIP_S
+        return np.sqrt(np.mean(np.degrees(e.euler_rad[k, 2]) ** 2))
+    assert late_heading(sol) < 1.3 * late_heading(clean) + 0.02
+
+
+def test_solution_csv_carries_the_optional_blocks_with_their_sigma(tmp_path):
+    ds = _simulate(4, duration_s=60.0)
+    sol = insfusion.run(ds, Config.preset("paper"))
+    sol.write(tmp_path)
+    header = (tmp_path / "solution.csv").read_text().splitlines()[0].split(",")
+    for name in ("mag_bias", "field_error"):
+        for col in OPTIONAL_BLOCK_COLUMNS[name][0]:
+            assert col in header and "std_" + col in header
+    assert "gyro_scale_x_ppm" not in header
+    data = np.loadtxt(tmp_path / "solution.csv", delimiter=",", skiprows=1)
+    k = header.index("std_field_error_d_nT")
+    assert 100.0 < data[0, k] < 142.0          # the prior: WMM2025's 141 nT down, shrinking
+    summary = (tmp_path / "summary.txt").read_text()
+    assert "magnetometer:" in summary and "field strength only" in summary
+
+
+def test_the_report_filter_has_15_states_and_no_extra_columns(tmp_path):
+    ds = _simulate(4, duration_s=30.0)
+    sol = insfusion.run(ds, Config.preset("paper15"))
+    assert sol.block_estimates == {}
+    sol.write(tmp_path)
+    assert "mag_bias_x_uT" not in (tmp_path / "solution.csv").read_text().splitlines()[0]
