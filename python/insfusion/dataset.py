@@ -166,6 +166,11 @@ def read_csv_columns(path: Path, required: list[str], optional: list[str] = ()) 
         lines = path.read_text(encoding="utf-8").splitlines()
     except OSError as exc:
         raise DatasetError(f"{path}: cannot read: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        line = path.read_bytes()[:exc.start].count(b"\n") + 1
+        raise DatasetError(f"{path}: line {line}: not text (byte 0x{exc.object[exc.start]:02x} at offset "
+                           f"{exc.start} is not UTF-8); expected a CSV of numbers with a header line "
+                           f"{', '.join(required)}") from None
     if not lines:
         raise DatasetError(f"{path}: empty file, expected a header line with columns "
                            f"{', '.join(required)}")
@@ -211,8 +216,8 @@ def check_times(path: Path | str, t_s: np.ndarray, strictly: bool = True,
     bad = np.flatnonzero(steps <= 0 if strictly else steps < 0)
     if bad.size:
         i = int(bad[0]) + 1
-        raise DatasetError(f"{path}: {where(i)}: time {t_s[i]!r} does not come after "
-                           f"{t_s[i - 1]!r} on the row before (time must increase)")
+        raise DatasetError(f"{path}: {where(i)}: time {float(t_s[i]):.9g} does not come after "
+                           f"{float(t_s[i - 1]):.9g} on the row before (time must increase)")
 
 
 def _write_csv(path: Path, columns: list[str], data: np.ndarray) -> None:
@@ -363,7 +368,7 @@ def _clip_flags(path: Path, column: str, bits: np.ndarray | None) -> np.ndarray 
     bad = np.flatnonzero((bits != np.round(bits)) | (bits < 0) | (bits > 7))
     if bad.size:
         raise DatasetError(f"{path}: line {bad[0] + 2}, column {column}: expected an axis bitfield 0..7 "
-                           f"(1 x, 2 y, 4 z), got {bits[bad[0]]!r}")
+                           f"(1 x, 2 y, 4 z), got {float(bits[bad[0]]):g}")
     return clipped_axes(bits)
 
 

@@ -37,7 +37,8 @@ def check_dataset(ds: Dataset) -> None:
     steps = np.diff(imu.t_s)
     if np.any(steps <= 0):
         i = int(np.flatnonzero(steps <= 0)[0]) + 1
-        raise DatasetError(f"{src}: imu.t_s: sample {i} (t = {imu.t_s[i]!r}) does not come after sample {i - 1}")
+        raise DatasetError(f"{src}: imu.t_s: sample {i} (t = {float(imu.t_s[i]):.9g} s) does not come after "
+                           f"sample {i - 1} (t = {float(imu.t_s[i - 1]):.9g} s)")
     if ds.gnss is not None:
         g = ds.gnss
         m = g.t_s.shape[0]

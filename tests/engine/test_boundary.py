@@ -65,7 +65,21 @@ def test_time_going_backwards_names_the_line(folder, tmp_path):
     lines = (f / "imu.csv").read_text().splitlines()
     lines[10], lines[11] = lines[11], lines[10]
     (f / "imu.csv").write_text("\n".join(lines) + "\n")
-    with pytest.raises(DatasetError, match=r"imu\.csv: line 12, column t_s: .*time must increase"):
+    with pytest.raises(DatasetError, match=r"imu\.csv: line 12, column t_s: .*time must increase") as err:
+        read_dataset(f)
+    # plain numbers for people, not numpy's repr: "time 0.09 does not come after 0.1"
+    t10, t11 = float(lines[10].split(",")[0]), float(lines[11].split(",")[0])
+    assert f"time {t11:.9g} does not come after {t10:.9g}" in str(err.value)
+    assert "np." not in str(err.value)
+
+
+def test_a_binary_file_names_the_file_and_line(folder, tmp_path):
+    f = _copy(folder, tmp_path)
+    text = (f / "imu.csv").read_bytes()
+    (f / "imu.csv").write_bytes(text[:200] + b"\xef\x01\xff garbage" + text[200:])
+    line = text[:200].count(b"\n") + 1
+    with pytest.raises(DatasetError, match=rf"imu\.csv: line {line}: not text \(byte 0xef at offset 200 is not "
+                                           r"UTF-8\); expected a CSV of numbers"):
         read_dataset(f)
 
 

@@ -54,6 +54,9 @@ def test_round_trip_through_config(tmp_path, with_vel):
     ds = synthetic_dataset(with_vel=with_vel)
     files = write_kfgins(ds, tmp_path)
     assert set(files) == {"imu", "gnss", "truth", "config"}
+    # the processing window as KF-GINS's YAML parser reads it: plain numbers, no numpy repr
+    window = [line for line in files["config"].read_text().splitlines() if line.startswith(("starttime", "endtime"))]
+    assert len(window) == 2 and all(float(line.split(":", 1)[1]) for line in window), window
     ncol = len(files["gnss"].read_text().splitlines()[0].split())
     assert ncol == (13 if with_vel else 7)
     back = read_kfgins(config=files["config"], gps_week=utc_to_gps(START)[0])

@@ -456,7 +456,7 @@ def _write_config(ds, path, files, sow0, imunoise):
         lines.append(f'truthpath: "{files["truth"].resolve()}"  # read by insfusion, ignored by KF-GINS')
     lines += [
              "imudatalen: 7", f"imudatarate: {rate}",
-             f"starttime: {sow0 + t[0]!r}", "endtime: -1"]
+             f"starttime: {float(sow0 + t[0])!r}", "endtime: -1"]
     if init is not None:
         yaw = math.degrees(init.euler_rad[2]) % 360.0
         lines += [f"initpos: {v([math.degrees(init.lat_rad), math.degrees(init.lon_rad), init.height_m])}",
