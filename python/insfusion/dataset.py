@@ -136,7 +136,7 @@ GNSS_STD_VEL_COLUMN = "std_vel_m_s"
 MAG_FILE_COLUMNS = ["t_s", "mag_x_uT", "mag_y_uT", "mag_z_uT"]
 TRAJECTORY_COLUMNS = ["t_s", "lat_deg", "lon_deg", "height_m", "vel_n_m_s", "vel_e_m_s",
                       "vel_d_m_s", "roll_deg", "pitch_deg", "yaw_deg"]
-DATASET_KEYS = {"start_time_utc", "gnss_lever_arm_m"}
+DATASET_KEYS = {"start_time_utc", "gnss_lever_arm_m", "mag_calibrated"}
 INITIAL_KEYS = {"lat_deg", "lon_deg", "height_m", "vel_n_m_s", "vel_e_m_s", "vel_d_m_s",
                 "roll_deg", "pitch_deg", "yaw_deg"}
 INITIAL_STD_KEYS = {"std_position_m", "std_velocity_m_s", "std_roll_pitch_deg", "std_yaw_deg"}
@@ -274,7 +274,7 @@ def _number(path: Path, where: str, value: object) -> float:
     return float(value)
 
 
-def _read_meta(path: Path) -> tuple[dt.datetime, np.ndarray, InitialState | None]:
+def _read_meta(path: Path) -> tuple[dt.datetime, np.ndarray, bool, InitialState | None]:
     meta = read_toml(path, DatasetError)
     unknown = set(meta) - {"dataset", "initial"}
     if unknown:
@@ -295,6 +295,10 @@ def _read_meta(path: Path) -> tuple[dt.datetime, np.ndarray, InitialState | None
         raise DatasetError(f"{path}: [dataset] gnss_lever_arm_m: expected [forward, right, down] "
                            f"in metres, got {lever!r}")
     lever_b = np.array([_number(path, "[dataset] gnss_lever_arm_m", v) for v in lever])
+    mag_calibrated = table.get("mag_calibrated", False)
+    if not isinstance(mag_calibrated, bool):
+        raise DatasetError(f"{path}: [dataset] mag_calibrated: expected true (hard and soft iron already removed "
+                           f"from mag.csv) or false, got {mag_calibrated!r}")
     initial = None
     if "initial" in meta:
         init = meta["initial"]
@@ -317,7 +321,7 @@ def _read_meta(path: Path) -> tuple[dt.datetime, np.ndarray, InitialState | None
             std_position_m=v.get("std_position_m"), std_velocity_m_s=v.get("std_velocity_m_s"),
             std_roll_pitch_rad=None if rp is None else math.radians(rp),
             std_yaw_rad=None if yaw is None else math.radians(yaw))
-    return start, lever_b, initial
+    return start, lever_b, mag_calibrated, initial
 
 
 def read_dataset(folder: str | Path) -> Dataset:
@@ -325,7 +329,7 @@ def read_dataset(folder: str | Path) -> Dataset:
     folder = Path(folder)
     if not folder.is_dir():
         raise DatasetError(f"{folder}: not a dataset folder (expected imu.csv and dataset.toml in it)")
-    start, lever_b, initial = _read_meta(folder / "dataset.toml")
+    start, lever_b, mag_calibrated, initial = _read_meta(folder / "dataset.toml")
     c = read_csv_columns(folder / "imu.csv", IMU_FILE_COLUMNS, IMU_CLIP_COLUMNS)
     check_times(folder / "imu.csv", c["t_s"])
     gyro_clip, accel_clip = (_clip_flags(folder / "imu.csv", name, c.get(name)) for name in IMU_CLIP_COLUMNS)
@@ -353,7 +357,8 @@ def read_dataset(folder: str | Path) -> Dataset:
         path = folder / "mag.csv"
         c = read_csv_columns(path, MAG_FILE_COLUMNS)
         check_times(path, c["t_s"])
-        mag = MagData(t_s=c["t_s"], field_b_T=np.column_stack([c[k] for k in MAG_FILE_COLUMNS[1:]]) * 1e-6)
+        mag = MagData(t_s=c["t_s"], field_b_T=np.column_stack([c[k] for k in MAG_FILE_COLUMNS[1:]]) * 1e-6,
+                      calibrated=mag_calibrated)
     if (folder / "truth.csv").exists():
         truth = read_trajectory(folder / "truth.csv")
     return Dataset(imu=imu, start_time_utc=start, gnss=gnss, mag=mag, truth=truth,
@@ -405,6 +410,8 @@ def write_dataset(ds: Dataset, folder: str | Path) -> Path:
     lines = ["[dataset]",
              f'start_time_utc = "{ds.start_time_utc.astimezone(dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%fZ")}"',
              "gnss_lever_arm_m = [" + ", ".join(repr(float(v)) for v in ds.lever_arm_b_m) + "]"]
+    if ds.mag is not None and ds.mag.calibrated:
+        lines.append("mag_calibrated = true")
     if ds.initial is not None:
         i = ds.initial
         values = {"lat_deg": math.degrees(i.lat_rad), "lon_deg": math.degrees(i.lon_rad),

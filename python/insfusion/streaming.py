@@ -13,19 +13,23 @@ import numpy as np
 
 from . import geomag
 from .config import Config
-from .dataset import ImuData
+from .dataset import ImuData, MagData
 from .initial_state import BASE_BLOCKS, initial_covariance, quat_from_euler
 from .params import InitialState
 
 
 class Navigator:
-    """insfusion.Navigator(config, lat_rad=..., lon_rad=..., height_m=..., euler_rad=..., t0_s=...)."""
+    """insfusion.Navigator(config, lat_rad=..., lon_rad=..., height_m=..., euler_rad=..., t0_s=...).
+
+    mag_calibrated: the magnetometer samples to come have their hard and soft iron removed already
+    (MagData.calibrated): the hard-iron prior is then [mag] calibrated_bias_sigma_uT."""
 
     def __init__(self, config: Config | None = None, *, t0_s: float, lat_rad: float, lon_rad: float,
                  height_m: float, euler_rad, vel_ned_m_s=(0.0, 0.0, 0.0), lever_arm_b_m=None,
                  start_time_utc: dt.datetime | None = None, field_refresh_s: float = 10.0,
                  std_position_m: float | None = None, std_velocity_m_s: float | None = None,
-                 std_roll_pitch_rad: float | None = None, std_yaw_rad: float | None = None):
+                 std_roll_pitch_rad: float | None = None, std_yaw_rad: float | None = None,
+                 mag_calibrated: bool = False):
         from . import _core
         from .engine import state_blocks
         self.config = config or Config.preset("paper")
@@ -34,7 +38,8 @@ class Navigator:
         params = self.config.filter_params(lever)
         P0 = initial_covariance(
             self.config, state_blocks(params), std_position_m or flt.std_position_m, std_velocity_m_s or flt.std_velocity_m_s,
-            std_roll_pitch_rad or math.radians(flt.std_roll_pitch_deg), std_yaw_rad or math.radians(flt.std_yaw_deg))
+            std_roll_pitch_rad or math.radians(flt.std_roll_pitch_deg), std_yaw_rad or math.radians(flt.std_yaw_deg),
+            mag_data=MagData(t_s=np.zeros(0), field_b_T=np.zeros((0, 3)), calibrated=mag_calibrated))
         init = InitialState(lat_rad=lat_rad, lon_rad=lon_rad, height_m=height_m,
                             vel_n_m_s=np.asarray(vel_ned_m_s, float), q_nb=quat_from_euler(np.asarray(euler_rad, float)),
                             P0=P0)

@@ -83,6 +83,16 @@ def test_a_binary_file_names_the_file_and_line(folder, tmp_path):
         read_dataset(f)
 
 
+def test_mag_calibrated_must_be_a_boolean(folder, tmp_path):
+    f = _copy(folder, tmp_path)
+    toml = (f / "dataset.toml").read_text()
+    assert "mag_calibrated = true" in toml          # the simulator's magnetometer has no iron
+    (f / "dataset.toml").write_text(toml.replace("mag_calibrated = true", 'mag_calibrated = "yes"'))
+    with pytest.raises(DatasetError, match=r"dataset\.toml: \[dataset\] mag_calibrated: expected true .* or false, "
+                                           r"got 'yes'"):
+        read_dataset(f)
+
+
 def test_non_finite_required_value_is_rejected(folder, tmp_path):
     f = _copy(folder, tmp_path)
     _set_cell(f / "mag.csv", 5, 2, "nan")

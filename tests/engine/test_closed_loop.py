@@ -81,7 +81,8 @@ def test_streaming_navigator_equals_the_batch_run(with_var):
     nav = insfusion.Navigator(config, t0_s=ds.imu.t_s[0], lat_rad=init.lat_rad, lon_rad=init.lon_rad,
                               height_m=init.height_m, euler_rad=init.euler_rad, vel_ned_m_s=init.vel_ned_m_s,
                               lever_arm_b_m=ds.lever_arm_b_m, std_position_m=3.0, std_velocity_m_s=0.3,
-                              std_roll_pitch_rad=np.radians(1.0), std_yaw_rad=np.radians(3.0))
+                              std_roll_pitch_rad=np.radians(1.0), std_yaw_rad=np.radians(3.0),
+                              mag_calibrated=ds.mag.calibrated)
     gnss, mag = inputs.gnss, inputs.mag
     ig = im = 0
     last = None
@@ -128,12 +129,13 @@ def test_without_magnetometer_the_summary_says_so_and_heading_sigma_grows():
     without = insfusion.run(ds_no_mag, config)
     assert any("no magnetometer" in line for line in without.notes)
     # At rest heading is observable only through the magnetometer, once its hard iron is known:
-    # a calibrated magnetometer (1 uT prior) steers the heading from the first sample ...
-    calibrated = insfusion.run(dataclasses.replace(ds, mag=dataclasses.replace(ds.mag, calibrated=True)),
-                               config)
+    # a calibrated magnetometer (1 uT prior; the simulator's, which adds no iron here, says it is)
+    # steers the heading from the first sample ...
+    assert ds.mag.calibrated
+    calibrated = insfusion.run(ds, config)
     assert without.std_euler_rad[-1, 2] > 5.0 * calibrated.std_euler_rad[-1, 2]
     # ... an uncalibrated one (10 uT prior) never leaves the learning phase at rest (docs/algorithm.md
     # §5a step 0: a vehicle at rest tells nothing of its hard iron), and says so
-    uncalibrated = insfusion.run(ds, config)
+    uncalibrated = insfusion.run(dataclasses.replace(ds, mag=dataclasses.replace(ds.mag, calibrated=False)), config)
     np.testing.assert_allclose(uncalibrated.std_euler_rad[-1, 2], without.std_euler_rad[-1, 2], rtol=0.01)
     assert any("the attitude never used it" in line for line in uncalibrated.notes)

@@ -96,6 +96,22 @@ def test_written_and_read_back(tmp_path):
     np.testing.assert_allclose(back.truth.lat_rad, ds.truth.lat_rad, rtol=1e-15)
     np.testing.assert_allclose(back.initial.euler_rad, ds.initial.euler_rad, rtol=1e-14)
     assert back.start_time_utc == ds.start_time_utc
+    assert back.mag.calibrated and ds.mag.calibrated
+
+
+@pytest.mark.parametrize("iron, calibrated", [({}, True), ({"hard_iron_uT": (0.0, 2.0, 0.0)}, False),
+                                              ({"soft_iron_scale": (1.0, 1.02, 1.0)}, False),
+                                              ({"soft_iron_offdiag": (0.0, 0.0, 0.01)}, False)])
+def test_the_magnetometer_is_calibrated_exactly_when_no_iron_is_simulated(tmp_path, iron, calibrated):
+    """Without hard or soft iron the samples are calibrated, and say so (the filter then takes the
+    calibrated hard-iron prior); with either they are raw; a written dataset keeps the flag."""
+    config = Config.preset("paper")
+    config = config.replace(mag=dataclasses.replace(config.mag, **iron))
+    ds = simulate(config, mode="winding", seed=2, duration_s=5.0)
+    assert ds.mag.calibrated is calibrated
+    folder = write_dataset(ds, tmp_path / "run")
+    assert ("mag_calibrated = true" in (folder / "dataset.toml").read_text()) is calibrated
+    assert read_dataset(folder).mag.calibrated is calibrated
 
 
 def test_routes_from_python_and_from_a_file(tmp_path):

@@ -30,7 +30,7 @@ from .gnss import measure_gnss
 from .modes import MODES, build_route
 from .rotations import dcm_from_euler, dcm_from_rotvec, euler_from_dcm
 from .route import Route, Segment, compile_route, read_route
-from .sensors import imu_errors, measure_imu, measure_mag
+from .sensors import has_iron, imu_errors, measure_imu, measure_mag
 from .trajectory import Truth, Vehicle, generate_truth
 
 STREAMS = ("route", "imu", "mag", "gnss", "initial", "field")  # a new stream goes last: the others stay
@@ -134,7 +134,8 @@ def simulate(config: Config, mode: str | None = None, seed: int = 0, duration_s:
     field_error_n = field_model_error(config, streams["field"])
     field_n = field_along(truth, mag_t, start) + field_error_n
     mag = MagData(t_s=mag_t, field_b_T=measure_mag(config.mag, mag_t, kin.c_nb, field_n, streams["mag"],
-                                                   sim.error_free))
+                                                   sim.error_free),
+                  calibrated=sim.error_free or not has_iron(config.mag))
 
     lever = np.array(config.gnss.lever_arm_m, dtype=float)
     gnss, _ = measure_gnss(config.gnss, truth, lever, duration, streams["gnss"],

@@ -114,6 +114,12 @@ def rotate_to_body(c_nb, field_n_T: np.ndarray) -> np.ndarray:
     return out
 
 
+def has_iron(spec: MagSpec) -> bool:
+    """Whether the simulated magnetometer has a hard or soft iron: without one its samples are, truly,
+    calibrated (MagData.calibrated), and a filter may be told so."""
+    return any(spec.hard_iron_uT) or not np.array_equal(soft_iron_matrix(spec), np.eye(3))
+
+
 def measure_mag(spec: MagSpec, t_s: np.ndarray, c_nb, field_n_T: np.ndarray,
                 rng: np.random.Generator, error_free: bool = False) -> np.ndarray:
     """Body-frame magnetometer samples (n, 3) in tesla; c_nb is (n, 3, 3) or 9 component arrays."""
