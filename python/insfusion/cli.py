@@ -77,7 +77,8 @@ def cmd_magcal(args) -> int:
     options = {}
     if args.mounting_rpy_deg is not None:
         options["mounting_rpy_deg"] = tuple(args.mounting_rpy_deg)
-    cal = calibrate_dataset(load(args.input, **options), noise_T=config.mag.white_uT * 1e-6)
+    cal = calibrate_dataset(load(args.input, **options), noise_T=config.mag.white_uT * 1e-6, method=args.method,
+                            config=config)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(cal.to_toml(), encoding="utf-8")
@@ -129,6 +130,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_config_options(p)
     p.add_argument("--mounting-rpy-deg", type=float, nargs=3, metavar=("ROLL", "PITCH", "YAW"),
                    help="IMU-to-vehicle mounting for readers that take it (ROS bags)")
+    p.add_argument("--method", choices=("auto", "attitude", "strength"), default="auto",
+                   help="fit against the attitude of an INS/GNSS run of the log (needs GNSS) or against the "
+                        "model's field strength alone; auto: attitude when the log has GNSS")
     p.set_defaults(func=cmd_magcal)
 
     p = sub.add_parser("reproduce", help="Monte Carlo reproduction of the report's Table 1")

@@ -1,17 +1,34 @@
-"""Magnetometer calibration from a log: hard iron b and soft iron S (symmetric 3x3) of
+"""Magnetometer calibration from a log: hard iron b and soft iron S of
 
-    m_meas = S m_true + b + w,    |m_true| = F (the model's field strength along the route),
+    m_meas = S m_true + b + w,
 
-fitted by Gauss-Newton on the residuals r_k = |W (m_k - b)| - F_k with W = S^-1 = I + E (E
-symmetric, 6 parameters; b, 3), started from the linear sphere fit |m - b|^2 = F^2.
+by one of two fits (calibrate_dataset chooses):
 
-Only what the motion observes is fitted. A parameter is *determined* when the data pin it to
+- *strength* (no attitude needed): |m_true| = F, the model's field strength along the route; S
+  symmetric, fitted by Gauss-Newton on r_k = |W (m_k - b)| - F_k with W = S^-1 = I + E (E
+  symmetric, 6 parameters; b, 3), started from the linear sphere fit |m - b|^2 = F^2. A field
+  strength cannot see a rotation: on a vehicle that turns about one axis only (a car) the fit may
+  trade a tilt of the field's circle for soft iron, and heading errors of a degree remain.
+- *attitude* (a log with GNSS): m_true = C_bn m_n, the model field turned into the body frame by
+  the attitude of an INS/GNSS run of the same log without the magnetometer (heading from the GNSS
+  velocity). m_k = S x_k + b with x_k = C_bn,k m_n,k is linear in S (any 3x3: it takes a
+  mounting rotation between magnetometer and IMU too) and b: a weighted least squares, each
+  sample's variance sigma_mag^2 + n_c |m_n|^2 sigma_att^2 (sigma_att the run's largest attitude
+  1-sigma; n_c the samples in ATTITUDE_ERROR_TIME_S, for the attitude error is one error over
+  that long, not a new one per sample), samples whose heading 1-sigma exceeds
+  MAX_HEADING_SIGMA_RAD left out.
+
+Only what the motion observes is kept. A parameter is *determined* when the data pin it to
 DETERMINED_HARD_IRON_T (hard iron) or DETERMINED_SOFT_IRON (soft iron) 1-sigma, against a weak
-prior (b: 50 uT, E: 0.1 per entry, both centred on no iron) that only keeps the fit well posed;
-the others are held at the prior's centre, one at a time (soft iron before hard iron, least
-determined first), and the fit is redone. A car that never rolls, for instance, cannot tell
-a z offset from the vertical field and leaves the z row of the soft iron undetermined; a log at
-rest determines nothing and is refused. The calibrated field is m_cal = W (m_meas - b).
+prior (b: 50 uT, soft iron: 0.1 per entry, centred on no iron) that only keeps the fit well
+posed. In the attitude fit a soft-iron entry the data do not observe (its 1-sigma still above
+UNOBSERVED_FRACTION of the prior's) is held at no iron and the fit redone, so that the hard iron
+takes its constant part (a car that never rolls sees a constant vertical field: the third column
+of S and b are one offset to it, and b carries it), and a log is refused when it leaves every
+hard-iron axis above USEFUL_HARD_IRON_T and observes no soft-iron entry; in the strength fit
+undetermined entries are reported, and a log that determines none is refused. A log at rest is
+refused by both. The
+calibrated field is m_cal = S^-1 (m_meas - b).
 """
 from __future__ import annotations
 
@@ -29,6 +46,11 @@ PRIOR_HARD_IRON_T = 50e-6
 PRIOR_SOFT_IRON = 0.1
 DETERMINED_HARD_IRON_T = 0.2e-6   # posterior 1-sigma at or below which a parameter is determined
 DETERMINED_SOFT_IRON = 0.005
+MAX_HEADING_SIGMA_RAD = math.radians(1.0)   # attitude fit: samples whose heading the INS/GNSS run knows
+ATTITUDE_ERROR_TIME_S = 60.0                # attitude fit: the INS/GNSS attitude error's correlation time
+UNOBSERVED_FRACTION = 0.5                   # attitude fit: a soft-iron entry the data leave at half its prior is held
+USEFUL_HARD_IRON_T = 1e-6                   # attitude fit: a hard iron known to this is worth applying (at rest
+                                            # b only takes the soft iron's prior times the field, 5 uT)
 PARAMETER_NAMES = ("hard_iron_x", "hard_iron_y", "hard_iron_z",
                    "soft_iron_xx", "soft_iron_yy", "soft_iron_zz", "soft_iron_xy", "soft_iron_xz",
                    "soft_iron_yz")
@@ -44,7 +66,7 @@ class CalibrationError(DatasetError):
 @dataclass
 class MagCalibration:
     hard_iron_T: np.ndarray                  # (3,) b, body FRD
-    soft_iron: np.ndarray                    # (3, 3) S, symmetric: measured = S true + b
+    soft_iron: np.ndarray                    # (3, 3) S: measured = S true + b (symmetric from the strength fit)
     determined: list[str] = field(default_factory=list)
     undetermined: list[str] = field(default_factory=list)
     std: dict[str, float] = field(default_factory=dict)    # posterior 1-sigma of every parameter (T, 1)
@@ -54,6 +76,7 @@ class MagCalibration:
     coverage: float = 0.0                    # fraction of 32 directions the field visited in the body frame
     spread: tuple[float, float, float] = (0.0, 0.0, 0.0)   # eigenvalues of the direction scatter (1/3 each: sphere)
     source: str = ""
+    method: str = "strength"                 # the fit (module note): strength or attitude
 
     @property
     def hard_iron_std_T(self) -> np.ndarray:
@@ -66,13 +89,15 @@ class MagCalibration:
         return (np.asarray(field_b_T, float) - self.hard_iron_T) @ W.T
 
     def summary(self) -> list[str]:
-        lines = [f"magnetometer calibration of {self.source}: {self.samples} samples, field directions cover "
+        against = "the INS/GNSS attitude" if self.method == "attitude" else "the model's field strength"
+        lines = [f"magnetometer calibration of {self.source} against {against}: {self.samples} samples, field "
+                 f"directions cover "
                  f"{100 * self.coverage:.0f} % of the sphere (scatter eigenvalues "
                  f"{', '.join(f'{v:.3f}' for v in self.spread)}; 0.333 each for a full sphere)",
                  f"  hard iron {', '.join(f'{v / UT:+.3f}' for v in self.hard_iron_T)} uT (x, y, z)",
                  "  soft iron " + "; ".join(", ".join(f"{v:.4f}" for v in row) for row in self.soft_iron),
-                 f"  |m| - model strength: RMS {self.raw_residual_rms_T / UT:.3f} uT before, "
-                 f"{self.residual_rms_T / UT:.3f} uT after"]
+                 f"  {'m - C_bn m_n, per axis' if self.method == 'attitude' else '|m| - model strength'}: RMS "
+                 f"{self.raw_residual_rms_T / UT:.3f} uT before, {self.residual_rms_T / UT:.3f} uT after"]
         if self.determined:
             lines.append("  determined: " + ", ".join(
                 f"{n} (1-sigma {self.std[n] / (UT if n.startswith('hard') else 1):.3g}"
@@ -96,6 +121,7 @@ class MagCalibration:
             f"residual_rms_uT = {self.residual_rms_T / UT:.6g}",
             f"samples = {self.samples}",
             f"coverage = {self.coverage:.4f}",
+            f'method = "{self.method}"',
             f'source = "{self.source}"', ""])
 
 
@@ -108,7 +134,7 @@ def read_calibration(path: str | Path) -> MagCalibration:
     if not isinstance(table, dict):
         raise DatasetError(f"{path}: expected a [mag_calibration] table")
     known = {"hard_iron_uT", "hard_iron_std_uT", "soft_iron", "determined", "undetermined", "residual_rms_uT",
-             "samples", "coverage", "source"}
+             "samples", "coverage", "source", "method"}
     unknown = set(table) - known
     if unknown:
         raise DatasetError(f"{path}: [mag_calibration] unknown key(s) {', '.join(sorted(unknown))}; known: "
@@ -121,9 +147,10 @@ def read_calibration(path: str | Path) -> MagCalibration:
                            "numbers") from None
     if not (np.all(np.isfinite(b)) and np.all(np.isfinite(S))):
         raise DatasetError(f"{path}: [mag_calibration] values must be finite")
-    if not np.allclose(S, S.T, atol=1e-9) or np.min(np.linalg.eigvalsh(0.5 * (S + S.T))) <= 0.1:
-        raise DatasetError(f"{path}: [mag_calibration] soft_iron must be symmetric positive definite (eigenvalues "
-                           "above 0.1)")
+    singular = np.linalg.svd(S, compute_uv=False)
+    if np.linalg.det(S) <= 0 or singular.min() < 0.5 or singular.max() > 2.0:
+        raise DatasetError(f"{path}: [mag_calibration] soft_iron must be a proper 3x3 matrix (positive determinant) "
+                           f"with singular values between 0.5 and 2, got {', '.join(f'{v:.3g}' for v in singular)}")
     std = {}
     if "hard_iron_std_uT" in table:
         try:
@@ -268,10 +295,101 @@ def calibrate(field_b_T: np.ndarray, strength_T: np.ndarray, noise_T: float = 0.
                           samples=int(m.shape[0]), coverage=coverage, spread=spread, source=source)
 
 
-def calibrate_dataset(ds: Dataset, noise_T: float = 0.4e-6) -> MagCalibration:
-    """calibrate() on a dataset's magnetometer with the model's field strength along its route."""
+def _linear_fit(x: np.ndarray, m: np.ndarray, var: np.ndarray, free_soft: np.ndarray):
+    """Weighted least squares of m_k = S x_k + b (per axis i: m_k,i = S_i . x_k + b_i, variance var_k)
+    with the weak prior around S = I, b = 0; soft-iron entries not free (3x3 bool) held at I.
+    Returns (S, b, sigma_S (3, 3), sigma_b (3,))."""
+    S, b = np.eye(3), np.zeros(3)
+    sig_S, sig_b = np.zeros((3, 3)), np.zeros(3)
+    w = 1.0 / var
+    for i in range(3):
+        cols = np.flatnonzero(free_soft[i])
+        X = np.column_stack([x[:, cols], np.ones(len(x))])
+        y = m[:, i] - x[:, np.flatnonzero(~free_soft[i])] @ np.eye(3)[i, ~free_soft[i]]
+        prior_info = np.r_[np.full(cols.size, PRIOR_SOFT_IRON ** -2), PRIOR_HARD_IRON_T ** -2]
+        prior_mean = np.r_[np.eye(3)[i, cols], 0.0]
+        A = X.T @ (X * w[:, None]) + np.diag(prior_info)
+        cov = np.linalg.inv(A)
+        theta = cov @ (X.T @ (w * y) + prior_info * prior_mean)
+        S[i, cols], b[i] = theta[:-1], theta[-1]
+        sig_S[i, cols], sig_b[i] = np.sqrt(np.diag(cov)[:-1]), np.sqrt(cov[-1, -1])
+    return S, b, sig_S, sig_b
+
+
+def calibrate_with_attitude(field_b_T: np.ndarray, model_b_T: np.ndarray, sigma_att_rad: np.ndarray,
+                            rate_hz: float, noise_T: float = 0.4e-6, source: str = "") -> MagCalibration:
+    """The attitude fit of the module note: field_b_T (N, 3) the samples at rate_hz, model_b_T (N, 3)
+    the model field in the body frame by the INS/GNSS attitude (x_k = C_bn m_n), sigma_att_rad (N,)
+    that attitude's 1-sigma (NaN: left out), all at the samples' times."""
+    m, x, s_att = (np.asarray(a, float) for a in (field_b_T, model_b_T, sigma_att_rad))
+    ok = np.all(np.isfinite(m), axis=1) & np.all(np.isfinite(x), axis=1) & np.isfinite(s_att)
+    m, x, s_att = m[ok], x[ok], s_att[ok]
+    if m.shape[0] < 50:
+        raise CalibrationError(f"{source}: {m.shape[0]} magnetometer samples where the INS/GNSS run knows the "
+                               f"heading to {math.degrees(MAX_HEADING_SIGMA_RAD):.0f} deg; the attitude fit needs "
+                               "at least 50 (drive, and turn)")
+    n_c = max(1.0, rate_hz * ATTITUDE_ERROR_TIME_S)
+    var = noise_T**2 + n_c * np.sum(x**2, axis=1) * s_att**2
+    free = np.ones((3, 3), bool)
+    S, b, sig_S, sig_b = _linear_fit(x, m, var, free)
+    # what the data observe with every entry free (holding entries makes b look better known than it is)
+    if not (np.any(sig_b <= USEFUL_HARD_IRON_T) or np.any(sig_S <= UNOBSERVED_FRACTION * PRIOR_SOFT_IRON)):
+        raise CalibrationError(f"{source}: the magnetometer samples against the INS/GNSS attitude observe none of "
+                               "the hard- and soft-iron parameters: drive in circles, or turn the sensor through "
+                               "as many orientations as possible")
+    while True:                       # hold the least observed soft-iron entry at no iron, refit
+        loose = free & (sig_S > UNOBSERVED_FRACTION * PRIOR_SOFT_IRON)
+        if not loose.any():
+            break
+        free[np.unravel_index(np.argmax(np.where(loose, sig_S, -1.0)), (3, 3))] = False
+        S, b, sig_S, sig_b = _linear_fit(x, m, var, free)
+    r = m - x @ S.T - b
+    names = [f"hard_iron_{a}" for a in "xyz"] + [f"soft_iron_{'xyz'[i]}{'xyz'[j]}" for i in range(3) for j in range(3)]
+    sig = np.r_[sig_b, np.where(free, sig_S, np.inf).ravel()]
+    determined = [n for n, v in zip(names, sig) if v <= (DETERMINED_HARD_IRON_T if n.startswith("hard") else
+                                                             DETERMINED_SOFT_IRON)]
+    coverage, spread = _coverage(m, np.linalg.norm(x, axis=1))
+    return MagCalibration(hard_iron_T=b, soft_iron=S, determined=determined,
+                          undetermined=[n for n in names if n not in determined],
+                          std={n: float(v) for n, v in zip(names, sig) if np.isfinite(v)},
+                          residual_rms_T=float(np.sqrt(np.mean(np.sum(r**2, axis=1)) / 3)),
+                          raw_residual_rms_T=float(np.sqrt(np.mean(np.sum((m - x) ** 2, axis=1)) / 3)),
+                          samples=int(m.shape[0]), coverage=coverage, spread=spread, source=source,
+                          method="attitude")
+
+
+def _attitude_at_mag(ds: Dataset, config) -> tuple[np.ndarray, np.ndarray]:
+    """(C_bn m_n (K, 3), sigma_att (K,)) at the magnetometer's times, from an INS/GNSS run of ds without
+    its magnetometer; samples whose heading 1-sigma exceeds MAX_HEADING_SIGMA_RAD get NaN."""
+    from .engine import run
+    from .model_field import model_field_at
+    from .sim.rotations import dcm_from_euler
+    sol = run(dataclasses.replace(ds, mag=None), config)
+    t, euler, std = sol.trajectory.t_s, sol.trajectory.euler_rad, sol.std_euler_rad
+    tm = ds.mag.t_s
+    angles = np.column_stack([np.interp(tm, t, euler[:, 0]), np.interp(tm, t, euler[:, 1]),
+                              np.interp(tm, t, np.unwrap(euler[:, 2]))])
+    sigma = np.interp(tm, t, np.max(std, axis=1))
+    sigma[(tm < t[0]) | (tm > t[-1]) | (np.interp(tm, t, std[:, 2]) > MAX_HEADING_SIGMA_RAD)] = np.nan
+    C_nb = dcm_from_euler(angles[:, 0], angles[:, 1], angles[:, 2])
+    return np.einsum("kji,kj->ki", C_nb, model_field_at(ds, tm)), sigma
+
+
+def calibrate_dataset(ds: Dataset, noise_T: float = 0.4e-6, method: str = "auto", config=None) -> MagCalibration:
+    """Calibrate a dataset's magnetometer: method "attitude" (against the attitude of an INS/GNSS run
+    of ds without the magnetometer, with `config`, default preset paper), "strength" (against the
+    model's field strength along the route), or "auto": attitude when ds has GNSS, else strength."""
     from .model_field import model_field_at
     if ds.mag is None or ds.mag.t_s.size == 0:
         raise CalibrationError(f"{ds.source}: no magnetometer samples to calibrate")
+    if method not in ("auto", "attitude", "strength"):
+        raise ValueError(f"method: expected auto, attitude or strength, got {method!r}")
+    if method == "attitude" or (method == "auto" and ds.gnss is not None):
+        if ds.gnss is None:
+            raise CalibrationError(f"{ds.source}: the attitude fit needs GNSS (for the heading); use the strength fit")
+        from .config import Config
+        model_b, sigma = _attitude_at_mag(ds, config or Config.preset("paper"))
+        rate_hz = (ds.mag.t_s.size - 1) / (ds.mag.t_s[-1] - ds.mag.t_s[0]) if ds.mag.t_s.size > 1 else 1.0
+        return calibrate_with_attitude(ds.mag.field_b_T, model_b, sigma, rate_hz, noise_T=noise_T, source=ds.source)
     strength = np.linalg.norm(model_field_at(ds, ds.mag.t_s), axis=1)
     return calibrate(ds.mag.field_b_T, strength, noise_T=noise_T, source=ds.source)

@@ -1,9 +1,14 @@
-"""insfusion magcal: the hard and soft iron from the field strength alone (magcal.py)."""
+"""insfusion magcal: the hard and soft iron from the field strength alone, or against the
+attitude of an INS/GNSS run (magcal.py)."""
+import dataclasses
+
 import numpy as np
 import pytest
 
-from insfusion.magcal import (CalibrationError, apply_calibration, calibrate, calibrate_dataset, read_calibration)
-from insfusion.reference.rotation import dcm_from_euler
+import insfusion
+from insfusion.magcal import (CalibrationError, apply_calibration, calibrate, calibrate_dataset,
+                              calibrate_with_attitude, read_calibration)
+from insfusion.reference.rotation import dcm_from_euler, dcm_from_quat, quat_from_rotvec
 
 FIELD_N_T = np.array([17e-6, 1e-6, 48e-6])
 SOFT = np.array([[1.03, 0.02, 0.01], [0.02, 0.98, -0.015], [0.01, -0.015, 1.01]])
@@ -75,7 +80,8 @@ def test_the_calibration_file_round_trips_and_applies(tmp_path):
 @pytest.mark.parametrize("text, match", [
     ("[mag_calibration]\nsoft_iron = [[1,0,0],[0,1,0],[0,0,1]]\n", "hard_iron_uT"),
     ("[mag_calibration]\nhard_iron_uT = [1, 2]\n", "hard_iron_uT"),
-    ("[mag_calibration]\nhard_iron_uT = [1, 2, 3]\nsoft_iron = [[1,0.5,0],[0,1,0],[0,0,1]]\n", "symmetric"),
+    ("[mag_calibration]\nhard_iron_uT = [1, 2, 3]\nsoft_iron = [[1,0,0],[0,1,0],[0,0,-1]]\n", "positive determinant"),
+    ("[mag_calibration]\nhard_iron_uT = [1, 2, 3]\nsoft_iron = [[3,0,0],[0,1,0],[0,0,1]]\n", "between 0.5 and 2"),
     ("[mag_calibration]\nhard_iron_uT = [1, 2, 3]\ncolour = 1\n", "unknown key"),
     ("[calibration]\nhard_iron_uT = [1, 2, 3]\n", r"\[mag_calibration\]"),
 ])
@@ -120,3 +126,84 @@ def test_calibrate_dataset_without_a_magnetometer_is_a_clear_error():
     ds = insfusion.simulate(insfusion.Config.preset("paper"), mode="urban", seed=1, duration_s=5)
     with pytest.raises(CalibrationError, match="no magnetometer"):
         calibrate_dataset(dataclasses.replace(ds, mag=None))
+
+
+# ---- the attitude fit ---------------------------------------------------------------------------
+# a soft iron with a 1.5 deg mounting rotation in it: not symmetric, which the attitude fit takes
+MOUNTED = SOFT @ dcm_from_quat(quat_from_rotvec(np.radians([0.5, -0.8, 1.2])))
+
+
+def _attitude_inputs(euler, soft=MOUNTED, sigma_att_rad=np.radians(0.1), seed=2):
+    """Samples of soft @ C_bn m_n + b + noise and the model field by an attitude with errors of
+    sigma_att_rad, the same error for 60 s at a time (as an INS/GNSS attitude's)."""
+    rng = np.random.default_rng(seed)
+    n = len(euler)
+    errors = np.repeat(sigma_att_rad * rng.standard_normal((n // 6000 + 1, 3)), 6000, axis=0)[:n]
+    m = _samples(euler, soft=soft, seed=seed)
+    x = np.array([dcm_from_euler(*(e + d)).T @ FIELD_N_T for e, d in zip(euler, errors)])
+    return m, x, np.full(n, sigma_att_rad)
+
+
+def test_the_attitude_fit_recovers_any_soft_iron_over_the_sphere():
+    rng = np.random.default_rng(3)
+    n = 30000
+    euler = np.column_stack([rng.uniform(-np.pi, np.pi, n), rng.uniform(-1.4, 1.4, n), rng.uniform(-np.pi, np.pi, n)])
+    cal = calibrate_with_attitude(*_attitude_inputs(euler), rate_hz=100.0, source="sphere")
+    assert cal.method == "attitude" and cal.undetermined == []
+    assert np.max(np.abs(cal.hard_iron_T - HARD_T)) < 0.3e-6             # the issue's 0.3 uT
+    assert np.max(np.abs(cal.soft_iron - MOUNTED)) < 0.01                # and 1 %, rotation included
+    # a symmetric fit cannot take the rotation: the strength fit is off by it
+    strength = calibrate(_samples(euler, soft=MOUNTED), _strength(n), source="sphere")
+    assert np.max(np.abs(strength.soft_iron - MOUNTED)) > 0.01
+
+
+def test_the_attitude_fit_on_a_car_puts_the_vertical_column_into_the_hard_iron():
+    """Yaw only: the body z field is constant, so S's third column and b are one offset; the fit
+    holds the column at no iron and b takes b + (S - I) e_z Z. Every other entry is recovered."""
+    n = 30000
+    euler = np.column_stack([np.zeros(n), np.zeros(n), np.linspace(0.0, 6 * np.pi, n)])
+    cal = calibrate_with_attitude(*_attitude_inputs(euler), rate_hz=100.0, source="car")
+    for name in ("soft_iron_xz", "soft_iron_yz", "soft_iron_zz"):
+        assert name in cal.undetermined
+    np.testing.assert_array_equal(cal.soft_iron[:, 2], [0.0, 0.0, 1.0])
+    assert np.max(np.abs(cal.soft_iron[:, :2] - MOUNTED[:, :2])) < 0.01
+    effective = HARD_T + (MOUNTED - np.eye(3))[:, 2] * FIELD_N_T[2]
+    assert np.max(np.abs(cal.hard_iron_T - effective)) < 0.3e-6
+    assert cal.residual_rms_T < 0.5e-6 < cal.raw_residual_rms_T
+
+
+def test_the_attitude_fit_refuses_a_vehicle_at_rest():
+    with pytest.raises(CalibrationError, match="observe none"):
+        calibrate_with_attitude(*_attitude_inputs(np.zeros((20000, 3))), rate_hz=100.0, source="rest")
+    m, x, s = _attitude_inputs(np.zeros((600, 3)))
+    s[40:] = np.nan                                                     # the heading unknown
+    with pytest.raises(CalibrationError, match="at least 50"):
+        calibrate_with_attitude(m, x, s, rate_hz=100.0, source="few")
+
+
+def test_calibrate_dataset_against_the_attitude_on_a_simulated_drive():
+    """A figure-eight with 5 uT of hard iron and 3 % soft iron: method auto picks the attitude fit
+    (the log has GNSS); the soft iron a level car observes within 1 %, the effective hard iron
+    within 0.3 uT; then the default filter's heading after 2 min is within 60 % of the same drive's
+    without iron."""
+    from insfusion.evaluation.errors import nav_errors
+    from insfusion.sim.sensors import soft_iron_matrix
+    clean_config = insfusion.Config.preset("paper")
+    config = clean_config.replace(mag=dataclasses.replace(clean_config.mag, hard_iron_uT=(3.0, -3.5, 2.0),
+                                                          soft_iron_scale=(1.03, 0.98, 1.01),
+                                                          soft_iron_offdiag=(0.02, -0.01, 0.015)))
+    ds = insfusion.simulate(config, mode="figure8", seed=2, duration_s=600)
+    cal = calibrate_dataset(ds)
+    assert cal.method == "attitude"
+    S = soft_iron_matrix(config.mag)
+    assert np.max(np.abs(cal.soft_iron[:, :2] - S[:, :2])) < 0.01
+    from insfusion.model_field import model_field_at
+    vertical_T = np.mean(model_field_at(ds, ds.mag.t_s)[:, 2])
+    effective = np.array([3.0e-6, -3.5e-6, 2.0e-6]) + (S - np.eye(3))[:, 2] * vertical_T
+    assert np.max(np.abs(cal.hard_iron_T - effective)) < 0.3e-6
+
+    def heading_rms_deg(data, cfg):
+        err = nav_errors(insfusion.run(data, cfg).trajectory, data.truth)
+        return np.degrees(np.sqrt(np.mean(err.euler_rad[err.t_s >= err.t_s[0] + 120.0, 2] ** 2)))
+    clean = heading_rms_deg(insfusion.simulate(clean_config, mode="figure8", seed=2, duration_s=600), clean_config)
+    assert heading_rms_deg(apply_calibration(ds, cal), config) < 1.6 * clean
