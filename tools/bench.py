@@ -2,11 +2,12 @@
 """Benchmark the engines on a 30-minute, 100 Hz run: magnetometer update at every epoch, GNSS
 position and velocity at 1 Hz.
 
-    python tools/bench.py [--runs 5] [--prefix-s 20] [--json FILE]
+    python tools/bench.py [--preset paper] [--runs 5] [--prefix-s 20] [--json FILE]
 
 Prints the C++ batch throughput (epochs per second, median of --runs runs, engine call only,
 inputs prepared once), the NumPy reference's on the first --prefix-s seconds, and the peak
-resident memory of the process. Uses the installed insfusion package.
+resident memory of the process, for the preset's filter (paper: the default 21 states; paper15:
+the report's 15). Uses the installed insfusion package.
 """
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ import time
 import numpy as np
 
 import insfusion
-from insfusion.engine import prepare, run_engine
+from insfusion.engine import prepare, run_engine, state_blocks
 
 
 def _time_engine(inputs, engine: str, runs: int) -> list[float]:
@@ -37,10 +38,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--prefix-s", type=float, default=20.0, help="seconds run by the NumPy reference")
     ap.add_argument("--mode", default="urban")
+    ap.add_argument("--preset", default="paper", help="its filter is timed (paper15: the report's 15 states)")
     ap.add_argument("--json", metavar="FILE")
     args = ap.parse_args(argv)
 
-    config = insfusion.Config.preset("paper")
+    config = insfusion.Config.preset(args.preset)
     ds = insfusion.simulate(config, mode=args.mode, seed=1, duration_s=1800.0)
     inputs = prepare(ds, config)
     n = inputs.imu.shape[0]
@@ -54,6 +56,8 @@ def main(argv: list[str] | None = None) -> int:
     ref_times = _time_engine(short, "reference", max(1, min(args.runs, 3)))
 
     result = {
+        "preset": args.preset,
+        "states": state_blocks(inputs.params)["size"],
         "epochs": n,
         "gnss_fixes": int(inputs.gnss.shape[0]),
         "mag_samples": int(inputs.mag.shape[0]),
@@ -64,6 +68,7 @@ def main(argv: list[str] | None = None) -> int:
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "runs": args.runs,
     }
+    print(f"preset {args.preset}: {result['states']} error states")
     print(f"C++ batch:       {result['cpp_batch_epochs_per_s']:12,.0f} epochs/s "
           f"({n} epochs in {result['cpp_batch_seconds_median']:.3f} s, median of {args.runs})")
     print(f"NumPy reference: {result['numpy_reference_epochs_per_s']:12,.0f} epochs/s ({k} epochs)")
