@@ -153,3 +153,22 @@ def test_errors_are_dataset_errors(tmp_path, cubeorange_ulg):
         load(cubeorange_ulg, mountng_rpy_deg=(0, 0, 0))
     with pytest.raises(DatasetError, match="mounting_rpy_deg"):
         read_px4(cubeorange_ulg, mounting_rpy_deg=(1, 2))
+
+
+def test_a_timestamp_sample_of_zero_falls_back_to_the_publication_time(cubeorange_ulg, monkeypatch):
+    """PX4 v1.15's GNSS driver logs vehicle_gps_position.timestamp_sample = 0 in every message:
+    every fix at one time (a ZeroDivisionError downstream). The reader stamps them at their
+    publication time instead and says so."""
+    import insfusion.io.px4 as px4
+    topics = px4._topics
+
+    def zeroed(ulog):
+        out = topics(ulog)
+        for (name, _), data in out.items():
+            if name in ("vehicle_gps_position", "sensor_gps"):
+                data["timestamp_sample"] = np.zeros_like(np.asarray(data["timestamp"]))
+        return out
+    monkeypatch.setattr(px4, "_topics", zeroed)
+    ds = read_px4(cubeorange_ulg)
+    assert ds.gnss.t_s.size == 32 and np.all(np.diff(ds.gnss.t_s) > 0.1)     # 5 Hz, in order
+    assert any("timestamp_sample is not a time (32 of 32 zero" in n for n in ds.notes), ds.notes

@@ -51,9 +51,19 @@ def _vec(data: dict, prefix: str) -> np.ndarray:
     return np.column_stack([np.asarray(data[f"{prefix}[{i}]"], dtype=float) for i in range(3)])
 
 
-def _stamp_us(data: dict) -> np.ndarray:
-    key = "timestamp_sample" if "timestamp_sample" in data else "timestamp"
-    return np.asarray(data[key], dtype=np.int64)
+def _stamp_us(data: dict, topic: str = "", notes: list | None = None) -> np.ndarray:
+    """A topic's sample times: timestamp_sample where the driver fills it (some leave it 0 in
+    every message: PX4 v1.15's GNSS driver), else the publication timestamp, said in notes."""
+    stamp = np.asarray(data["timestamp"], dtype=np.int64)
+    if "timestamp_sample" not in data:
+        return stamp
+    sample = np.asarray(data["timestamp_sample"], dtype=np.int64)
+    if sample.size and np.all(sample > 0) and np.all(np.diff(sample) >= 0):
+        return sample
+    if notes is not None:
+        notes.append(f"px4: {topic}.timestamp_sample is not a time ({int(np.sum(sample <= 0))} of {sample.size} "
+                     "zero, or going backwards): its samples are stamped at their publication time (timestamp)")
+    return stamp
 
 
 def _require(path: Path, topic: str, data: dict, fields: list[str]) -> None:
@@ -137,7 +147,7 @@ def _clip_axes(d, field, topic, sensor, notes):
 def _read_vehicle_imu(path, d, notes):
     _require(path, "vehicle_imu", d, ["delta_angle[0]", "delta_velocity[0]", "delta_angle_dt",
                                       "delta_velocity_dt"])
-    t_us = _stamp_us(d)
+    t_us = _stamp_us(d, "vehicle_imu", notes)
     dang_dt = np.asarray(d["delta_angle_dt"], dtype=float) * 1e-6
     dvel_dt = np.asarray(d["delta_velocity_dt"], dtype=float) * 1e-6
     keep = (dang_dt > 0) & (dvel_dt > 0)
@@ -304,7 +314,7 @@ def read_px4(path: str | Path, *, imu_topic: str = "auto", gps_topic: str = "aut
                    and "is_external" in topics[(n, i)]]
             notes.append(f"px4: PX4 selected magnetometer device {mag_dev}"
                          + ((" (external)" if ext[0] else " (internal)") if ext else ""))
-        tm = _stamp_us(d)
+        tm = _stamp_us(d, name, notes)
         ok = np.all(np.isfinite(field_ga), axis=1)
         if not ok.all():
             notes.append(f"px4: {int((~ok).sum())} {name} samples dropped: not finite")
@@ -396,7 +406,7 @@ def _read_gps(path, name, d, min_fix_type, rel, notes):
         raise DatasetError(f"{path}: topic {name}: no altitude field (alt_ellipsoid, alt, "
                            f"altitude_ellipsoid_m or altitude_msl_m)")
     m = lat.size
-    t_us = _stamp_us(d)
+    t_us = _stamp_us(d, name, notes)
     keep = np.isfinite(lat) & np.isfinite(lon) & np.isfinite(height)
     why = []
     if "fix_type" in d:
