@@ -141,9 +141,15 @@ def test_imu_interval_rule_and_gap(tmp_path):
         lines.append(f"{t:.3f} 0.00005 0.0 0.0 0.0 0.0 -0.049 7.0")
     p.write_text("\n".join(lines) + "\n")
     sow, gyro, accel, notes = read_imu_file(p)
-    np.testing.assert_allclose(gyro[:, 0], 0.01)             # 5e-5 rad / 5 ms, also across the gap
-    np.testing.assert_allclose(accel[:, 2], -9.8)
-    assert any("odometer" in n for n in notes) and any("nominal interval" in n for n in notes)
+    np.testing.assert_allclose(gyro[:5, 0], 0.01)            # 5e-5 rad / 5 ms
+    np.testing.assert_allclose(accel[:5, 2], -9.8)
+    # the record after the 0.48 s gap: its increment counts once (rate x interval gives it back),
+    # not 96 times as a rate of increment / nominal interval would, times the gap
+    dt_gap = sow[5] - sow[4]
+    np.testing.assert_allclose(gyro[5, 0] * dt_gap, 5e-5)
+    np.testing.assert_allclose(accel[5, 2] * dt_gap, -0.049)
+    assert any("odometer" in n for n in notes)
+    assert any("1 interval(s) of 0.1 s or more (longest 0.480 s)" in n and "counts once" in n for n in notes)
 
 
 def test_imu_error_and_std_outputs(tmp_path):

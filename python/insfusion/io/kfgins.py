@@ -4,10 +4,12 @@ Files (whitespace or comma separated, one record a line, no header; FORMATS.md):
 
 - IMU: `time` (GPS seconds of week), `dtheta_x dtheta_y dtheta_z` (rad), `dvel_x dvel_y dvel_z`
   (m/s), increments over the interval ending at `time`, body forward-right-down; an optional
-  8th column (odometer) is ignored. Read into mean rates: increment / interval, where the
-  interval is the time since the previous record when that is below `max_dt_s` (0.1 s, as
-  KF-GINS itself does) and otherwise the nominal (median) interval; the first record's interval
-  is the nominal one. The writer inverts exactly that rule.
+  8th column (odometer) is ignored. Read into mean rates: increment / interval, the interval
+  being the time since the previous record (the first record's: the nominal, median, one), so
+  that the engine's rate x interval gives back each increment once, as KF-GINS applies it, also
+  after a gap (a record of `max_dt_s`, 0.1 s, or more is noted; what the logger did not record
+  there is the increment variance's business, docs/algorithm.md §8). The writer inverts exactly
+  that rule.
 - GNSS, 7 columns: `time lat lon height std_n std_e std_d` (deg, deg, m ellipsoidal, m).
   13 columns add the NED velocity and its 1-sigma. KF-GINS's own loader takes the position std
   from columns 8-10 of a 13-column line, i.e. `time lat lon h vn ve vd std_n std_e std_d
@@ -91,13 +93,13 @@ def _check_increasing(path, t, strictly=True):
     check_times(path, t, strictly, where=lambda i: f"data row {i + 1}")
 
 
-def imu_intervals(t: np.ndarray, max_dt_s: float = 0.1) -> np.ndarray:
-    """The interval each IMU record covers (the rule of the reader and the writer)."""
+def imu_intervals(t: np.ndarray) -> np.ndarray:
+    """The interval each IMU record covers (the rule of the reader and the writer): the time since
+    the previous record, the nominal (median) one for the first."""
     steps = np.diff(t)
-    nominal = float(np.median(steps)) if steps.size else 0.01
     dt_ = np.empty_like(t)
-    dt_[0] = nominal
-    dt_[1:] = np.where(steps < max_dt_s, steps, nominal)
+    dt_[0] = float(np.median(steps)) if steps.size else 0.01
+    dt_[1:] = steps
     return dt_
 
 
@@ -111,24 +113,23 @@ def read_imu_file(path: str | Path, max_dt_s: float = 0.1):
     _check_increasing(path, t)
     if d.shape[0] < 2:
         raise DatasetError(f"{path}: one IMU record; expected a stream")
-    dt_ = imu_intervals(t, max_dt_s)
+    dt_ = imu_intervals(t)
     notes = [f"kf-gins: IMU {path.name}: increments / interval -> mean rates (interval = time "
-             f"since the previous record if below {max_dt_s:g} s, else the nominal "
-             f"{np.median(np.diff(t)) * 1e3:.4g} ms; the first record's is the nominal)"]
+             f"since the previous record; the first record's the nominal {np.median(np.diff(t)) * 1e3:.4g} ms)"]
     if d.shape[1] == 8:
         notes.append(f"kf-gins: IMU {path.name}: 8th column (odometer) ignored")
     long = np.flatnonzero(np.diff(t) >= max_dt_s)
     if long.size:
         notes.append(f"kf-gins: IMU {path.name}: {long.size} interval(s) of {max_dt_s:g} s or "
-                     f"more (longest {np.diff(t).max():.3f} s): increments there are taken over "
-                     f"the nominal interval, as KF-GINS does")
+                     f"more (longest {np.diff(t).max():.3f} s): each such record's increment counts "
+                     f"once over its whole interval, as KF-GINS applies it")
     return t, d[:, 1:4] / dt_[:, None], d[:, 4:7] / dt_[:, None], notes
 
 
 def write_imu_file(path: str | Path, sow: np.ndarray, gyro_rad_s: np.ndarray,
-                   accel_m_s2: np.ndarray, max_dt_s: float = 0.1) -> Path:
+                   accel_m_s2: np.ndarray) -> Path:
     path = Path(path)
-    dt_ = imu_intervals(np.asarray(sow, dtype=float), max_dt_s)
+    dt_ = imu_intervals(np.asarray(sow, dtype=float))
     table = np.column_stack([sow, gyro_rad_s * dt_[:, None], accel_m_s2 * dt_[:, None]])
     np.savetxt(path, table, fmt="%.17g", delimiter=" ")
     return path
@@ -406,7 +407,7 @@ def read_kfgins(imu: str | Path | None = None, gnss: str | Path | None = None,
 def write_kfgins(ds: Dataset, folder: str | Path, *, imu_name: str = "IMU.txt",
                  gnss_name: str = "GNSS.txt", truth_name: str = "truth.nav",
                  config_name: str = "kf-gins.yaml", std_ned_m_default=None,
-                 imunoise: dict | None = None, max_dt_s: float = 0.1) -> dict[str, Path]:
+                 imunoise: dict | None = None) -> dict[str, Path]:
     """Write a Dataset as KF-GINS files plus a configuration that runs them.
 
     Times are GPS seconds of week of start_time_utc + t_s. imunoise: KF-GINS's `imunoise` table
@@ -420,7 +421,7 @@ def write_kfgins(ds: Dataset, folder: str | Path, *, imu_name: str = "IMU.txt",
         if np.any(np.diff(ds.imu.t_s) <= 0):
             raise DatasetError(f"{folder / imu_name}: IMU times must increase")
         out["imu"] = write_imu_file(folder / imu_name, sow0 + ds.imu.t_s, ds.imu.gyro_rad_s,
-                                    ds.imu.accel_m_s2, max_dt_s)
+                                    ds.imu.accel_m_s2)
     if ds.gnss is not None and ds.gnss.t_s.size:
         out["gnss"] = write_gnss_file(folder / gnss_name, sow0 + ds.gnss.t_s, ds.gnss, std_ned_m_default)
     if ds.truth is not None:
