@@ -117,9 +117,15 @@ def test_fmuv5_gnss_and_second_magnetometer_noted(fmu):
     assert any("other instance" in n for n in fmu.notes)
 
 
-def test_vehicle_imu_path(cubeorange_ulg, cube):
+def test_vehicle_imu_path(cubeorange_ulg, cube, monkeypatch):
+    # logged at 2 Hz in this log, each message holding its own 5 ms: refused as an INS input ...
+    with pytest.raises(DatasetError, match=r"topic vehicle_imu: 12 samples at 2 Hz .* 99 % of the motion"):
+        read_px4(cubeorange_ulg, imu_topic="vehicle_imu")
+    # ... while its conversion (delta / delta_dt, units, axes) agrees with sensor_combined's
+    import insfusion.io.px4 as px4
+    monkeypatch.setattr(px4, "MIN_IMU_COVERAGE", 0.0)
     vi = read_px4(cubeorange_ulg, imu_topic="vehicle_imu")
-    assert vi.imu.t_s.size < 20                              # logged at 2 Hz in this log
+    assert vi.imu.t_s.size < 20
     assert np.allclose(vi.imu.accel_m_s2.mean(axis=0), cube.imu.accel_m_s2.mean(axis=0), atol=0.1)
     assert np.allclose(vi.imu.gyro_rad_s.mean(axis=0), cube.imu.gyro_rad_s.mean(axis=0), atol=0.005)
 
@@ -172,3 +178,23 @@ def test_a_timestamp_sample_of_zero_falls_back_to_the_publication_time(cubeorang
     ds = read_px4(cubeorange_ulg)
     assert ds.gnss.t_s.size == 32 and np.all(np.diff(ds.gnss.t_s) > 0.1)     # 5 Hz, in order
     assert any("timestamp_sample is not a time (32 of 32 zero" in n for n in ds.notes), ds.notes
+
+
+def test_an_imu_logged_at_a_fraction_of_its_rate_is_refused(cubeorange_ulg, monkeypatch):
+    """Every 20th sensor_combined sample, each still integrating its own 5 ms (a topic logged at
+    10 Hz of a 200 Hz sensor): 95 % of the motion is missing, an INS cannot run on it, and the
+    reader says so instead of giving 30-130 deg attitude errors later."""
+    import insfusion.io.px4 as px4
+    topics = px4._topics
+
+    def thinned(ulog):
+        out = topics(ulog)
+        for (name, _), data in out.items():
+            if name == "sensor_combined":
+                for key in list(data):
+                    data[key] = np.asarray(data[key])[::20]
+        return out
+    monkeypatch.setattr(px4, "_topics", thinned)
+    with pytest.raises(DatasetError, match=r"topic sensor_combined: 65 samples at 9.98 Hz integrate over .* "
+                                           r"9[0-9] % of the motion is not in the log"):
+        read_px4(cubeorange_ulg)

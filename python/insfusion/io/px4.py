@@ -112,6 +112,7 @@ def _read_sensor_combined(path, d, notes):
             keep &= ~zero
             notes.append(f"px4: {int(zero.sum())} sensor_combined samples dropped: "
                          f"gyro_integral_dt = 0")
+        _check_coverage(path, "sensor_combined", t_us[~zero], idt[~zero])
         steps = np.diff(t_us) * 1e-6
         lost = np.flatnonzero(steps > 1.5 * idt[1:])
         if lost.size:
@@ -125,6 +126,24 @@ def _read_sensor_combined(path, d, notes):
     accel_clip = _clip_axes(d, "accelerometer_clipping", "sensor_combined", "accelerometer", notes)
     return (t_us[keep], gyro[keep], accel[keep], _rows(gyro_clip, keep), _rows(accel_clip, keep),
             "sensor_combined")
+
+
+MIN_IMU_COVERAGE = 0.5   # the share of the logged time the IMU samples must integrate over
+
+
+def _check_coverage(path, topic: str, t_us: np.ndarray, integral_dt_s: np.ndarray) -> None:
+    """A strapdown INS needs the motion: when the samples integrate over less than
+    MIN_IMU_COVERAGE of the time they span (a topic logged at a fraction of the sensor's rate,
+    each sample holding only its own few milliseconds), the data cannot carry one."""
+    span = (t_us[-1] - t_us[0]) * 1e-6 if t_us.size > 1 else 0.0
+    covered = float(np.sum(integral_dt_s[1:]))
+    if span > 0 and covered < MIN_IMU_COVERAGE * span:
+        rate = (t_us.size - 1) / span
+        raise DatasetError(
+            f"{path}: topic {topic}: {t_us.size} samples at {rate:.3g} Hz integrate over {covered:.3g} s of the "
+            f"{span:.3g} s they span ({100 * covered / span:.0f} %; median {np.median(integral_dt_s) * 1e3:.3g} ms "
+            f"each): {100 - 100 * covered / span:.0f} % of the motion is not in the log, and no INS can run on it. "
+            f"Expected the IMU at the sensor's rate (PX4: SDLOG_PROFILE with high-rate sensor_combined)")
 
 
 def _rows(flags, index):
@@ -154,6 +173,7 @@ def _read_vehicle_imu(path, d, notes):
     if not keep.all():
         notes.append(f"px4: {int((~keep).sum())} vehicle_imu samples dropped: zero "
                      f"integration interval")
+    _check_coverage(path, "vehicle_imu", t_us[keep], dang_dt[keep])
     gyro = _vec(d, "delta_angle") / np.where(keep, dang_dt, 1.0)[:, None]
     accel = _vec(d, "delta_velocity") / np.where(keep, dvel_dt, 1.0)[:, None]
     gyro_clip = _clip_axes(d, "delta_angle_clipping", "vehicle_imu", "gyro", notes)
