@@ -198,3 +198,14 @@ def test_an_imu_logged_at_a_fraction_of_its_rate_is_refused(cubeorange_ulg, monk
     with pytest.raises(DatasetError, match=r"topic sensor_combined: 65 samples at 9.98 Hz integrate over .* "
                                            r"9[0-9] % of the motion is not in the log"):
         read_px4(cubeorange_ulg)
+
+
+def test_gnss_fixes_are_taken_at_the_logs_ekf2_gps_delay(cubeorange_ulg, cube):
+    """EKF2 fuses a fix EKF2_GPS_DELAY (110 ms in this log) before its stamp; so does the reader,
+    says so, and gps_delay_s overrides it."""
+    stamped = read_px4(cubeorange_ulg, gps_delay_s=0.0)
+    np.testing.assert_allclose(stamped.gnss.t_s - cube.gnss.t_s, 0.110, atol=1e-9)
+    assert any("110 ms before their stamps (the log's EKF2_GPS_DELAY" in n for n in cube.notes)
+    assert not any("before their stamps" in n for n in stamped.notes)
+    np.testing.assert_array_equal(stamped.gnss.lat_rad, cube.gnss.lat_rad)
+    assert stamped.start_time_utc == cube.start_time_utc            # the clock is the receiver's, untouched

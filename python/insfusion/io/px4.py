@@ -201,14 +201,15 @@ def _pick_instance(topics, name, device_id=None):
 def read_px4(path: str | Path, *, imu_topic: str = "auto", gps_topic: str = "auto",
              mag_topic: str = "auto", mag_instance: int | None = None,
              min_fix_type: int = 3, mounting_rpy_deg=None,
-             start_time_utc: dt.datetime | None = None) -> Dataset:
+             start_time_utc: dt.datetime | None = None, gps_delay_s: float | None = None) -> Dataset:
     """Read a PX4 `.ulg` log into a Dataset (see the module docstring for the conversions).
 
     imu_topic: "auto" (vehicle_imu if it is logged at sensor_combined's rate, else
     sensor_combined), "sensor_combined" or "vehicle_imu". gps_topic: "auto",
     "vehicle_gps_position" or "sensor_gps". mag_topic: "auto", "vehicle_magnetometer",
     "sensor_mag" or "none". mounting_rpy_deg: an extra IMU-to-body rotation (roll, pitch, yaw
-    of the IMU in the FRD body, degrees) for a board mounted other than PX4 was told."""
+    of the IMU in the FRD body, degrees) for a board mounted other than PX4 was told. gps_delay_s:
+    the receiver's latency, subtracted from the fixes' stamps (None: the log's EKF2_GPS_DELAY)."""
     from pyulog import ULog
 
     path = Path(path)
@@ -289,7 +290,15 @@ def read_px4(path: str | Path, *, imu_topic: str = "auto", gps_topic: str = "aut
         if gps_name and (gps_name, 0) not in topics:
             raise DatasetError(f"{path}: topic {gps_name} is not in the log")
     if gps_name:
-        gnss, utc_boot_us = _read_gps(path, gps_name, topics[(gps_name, 0)], min_fix_type, rel, notes)
+        if gps_delay_s is None:
+            gps_delay_s = float(ulog.initial_parameters.get("EKF2_GPS_DELAY", 0.0)) * 1e-3
+            source = "the log's EKF2_GPS_DELAY"
+        else:
+            source = "gps_delay_s"
+        if gps_delay_s:
+            notes.append(f"px4: GNSS fixes taken as measured {gps_delay_s * 1e3:.0f} ms before their stamps ({source}: "
+                         "the receiver's latency, as the log's own EKF2 fuses them)")
+        gnss, utc_boot_us = _read_gps(path, gps_name, topics[(gps_name, 0)], min_fix_type, rel, gps_delay_s, notes)
     else:
         notes.append("px4: no GNSS topic (vehicle_gps_position / sensor_gps) in the log")
 
@@ -399,7 +408,7 @@ def read_px4(path: str | Path, *, imu_topic: str = "auto", gps_topic: str = "aut
     return ds
 
 
-def _read_gps(path, name, d, min_fix_type, rel, notes):
+def _read_gps(path, name, d, min_fix_type, rel, delay_s, notes):
     if "latitude_deg" in d:
         lat = np.asarray(d["latitude_deg"], dtype=float)
         lon = np.asarray(d["longitude_deg"], dtype=float)
@@ -464,7 +473,7 @@ def _read_gps(path, name, d, min_fix_type, rel, notes):
     std_vel[~(std_vel > 0)] = math.nan
     order = np.flatnonzero(keep)
     order = order[np.argsort(t_us[order], kind="stable")]
-    gnss = GnssData(t_s=rel(t_us[order]), lat_rad=np.radians(lat[order]), lon_rad=np.radians(lon[order]),
+    gnss = GnssData(t_s=rel(t_us[order]) - delay_s, lat_rad=np.radians(lat[order]), lon_rad=np.radians(lon[order]),
                     height_m=height[order], vel_ned_m_s=vel[order], std_ned_m=std[order],
                     std_vel_m_s=std_vel[order])
     notes.append(f"px4: GNSS from {name}: lat/lon in {unit}, {hnote}; std N = std E = eph, "
