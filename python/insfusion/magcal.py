@@ -105,6 +105,11 @@ class MagCalibration:
         if self.undetermined:
             lines.append("  NOT determined by this motion (the fit kept them near no iron, trading them for the "
                          "determined ones): " + ", ".join(self.undetermined))
+        held = [n for n in self.undetermined if n.startswith("soft_iron") and n not in self.std]
+        if self.method == "attitude" and held:
+            lines.append(f"  the hard iron is the effective offset for this motion: it carries what the soft-iron entries "
+                         f"held at no iron ({', '.join(held)}) do to the field this log saw (on a level vehicle, the "
+                         "constant vertical field); recalibrate after a motion that tilts the sensor")
         return lines
 
     def to_toml(self) -> str:

@@ -170,6 +170,9 @@ def test_the_attitude_fit_on_a_car_puts_the_vertical_column_into_the_hard_iron()
     effective = HARD_T + (MOUNTED - np.eye(3))[:, 2] * FIELD_N_T[2]
     assert np.max(np.abs(cal.hard_iron_T - effective)) < 0.3e-6
     assert cal.residual_rms_T < 0.5e-6 < cal.raw_residual_rms_T
+    text = "\n".join(cal.summary())
+    assert "the hard iron is the effective offset for this motion" in text
+    assert "soft_iron_xz, soft_iron_yz, soft_iron_zz" in text
 
 
 def test_the_attitude_fit_refuses_a_vehicle_at_rest():
