@@ -18,7 +18,7 @@ from .gnss_noise import consider_unestimated_errors, gnss_array, unestimated_gns
 from .imu_noise import with_measured_noise
 from .increment_variance import increment_variance
 from .increments import imu_increments
-from .initial_state import hard_iron_prior_T, initial_state
+from .initial_state import dataset_hard_iron_prior_T, initial_state
 from .model_field import mag_array
 from .params import (KIND_GNSS_POSITION, KIND_GNSS_VELOCITY, KIND_MAG, KIND_MAG_HEADING, KIND_MAG_MAGNITUDE,
                      STATUS_GATED,
@@ -62,7 +62,7 @@ def prepare(ds: Dataset, config: Config, engine: str = "cpp") -> EngineInputs:
     init, how = initial_state(ds, config, state_blocks(params, engine))
     notes = [how] + noise_notes
     if ds.mag is not None and ds.mag.calibrated and params.mag_bias_states:
-        sigma = hard_iron_prior_T(config, ds.mag) * 1e6
+        sigma = dataset_hard_iron_prior_T(config, ds) * 1e6
         notes.append("magnetometer samples calibrated: residual hard-iron prior "
                      f"({', '.join(f'{v:.2g}' for v in sigma)}) uT ([mag] calibrated_bias_sigma_uT, or what the "
                      "calibration left undetermined)")

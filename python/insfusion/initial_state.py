@@ -28,29 +28,36 @@ def quat_from_euler(euler_rad: np.ndarray) -> np.ndarray:
     return quat_from_dcm(dcm_from_euler(*euler_rad))
 
 
-def hard_iron_prior_T(config: Config, mag_data=None) -> np.ndarray:
+def hard_iron_prior_T(config: Config, calibrated: bool = False, calibration_sigma_T=None) -> np.ndarray:
     """The hard-iron block's prior 1-sigma (3,): [mag] bias_sigma_uT for raw samples; for calibrated
     ones (MagData.calibrated) calibrated_bias_sigma_uT, or what the calibration left uncertain when
-    it says (magcal: an axis the motion did not observe), never more than the raw prior."""
+    it says (calibration_sigma_T, MagData.hard_iron_sigma_T: an axis the motion did not observe),
+    never more than the raw prior."""
     raw = config.mag.bias_sigma_uT * 1e-6
-    if mag_data is None or not mag_data.calibrated:
+    if not calibrated:
         return np.full(3, raw)
     sigma = np.full(3, config.mag.calibrated_bias_sigma_uT * 1e-6)
-    if mag_data.hard_iron_sigma_T is not None:
-        sigma = np.maximum(sigma, np.asarray(mag_data.hard_iron_sigma_T, float))
+    if calibration_sigma_T is not None:
+        sigma = np.maximum(sigma, np.asarray(calibration_sigma_T, float))
     return np.minimum(sigma, raw)
 
 
-def block_sigmas(config: Config, mag_data=None) -> dict[str, np.ndarray]:
+def dataset_hard_iron_prior_T(config: Config, ds: Dataset) -> np.ndarray:
+    """hard_iron_prior_T for a dataset's magnetometer samples, as they say they are."""
+    mag = ds.mag
+    return hard_iron_prior_T(config, mag is not None and mag.calibrated, None if mag is None else mag.hard_iron_sigma_T)
+
+
+def block_sigmas(config: Config, hard_iron_sigma_T=None) -> dict[str, np.ndarray]:
     """The prior 1-sigma (3,) of every bias, scale-factor and magnetometer block, SI (§0.1): IMU
-    biases constant part plus Gauss-Markov part; the hard iron per hard_iron_prior_T; the others
-    their Gauss-Markov 1-sigma. A block with no specified uncertainty still gets a tiny one, so that
-    P0 stays positive definite."""
+    biases constant part plus Gauss-Markov part; the hard iron hard_iron_sigma_T (hard_iron_prior_T;
+    None: the raw samples' prior); the others their Gauss-Markov 1-sigma. A block with no specified
+    uncertainty still gets a tiny one, so that P0 stays positive definite."""
     imu, mag = config.imu, config.mag
     sigmas = {
         "gyro_bias": math.radians(math.hypot(imu.gyro_bias_deg_s, imu.gyro_markov_sigma_deg_s)),
         "accel_bias": math.hypot(imu.accel_bias_m_s2, imu.accel_markov_sigma_m_s2),
-        "mag_bias": hard_iron_prior_T(config, mag_data),
+        "mag_bias": hard_iron_prior_T(config) if hard_iron_sigma_T is None else hard_iron_sigma_T,
         "field_error": np.asarray(mag.field_error_sigma_nT, float) * 1e-9,
         "gyro_scale": imu.gyro_scale_ppm * 1e-6,
         "accel_scale": imu.accel_scale_ppm * 1e-6,
@@ -59,13 +66,14 @@ def block_sigmas(config: Config, mag_data=None) -> dict[str, np.ndarray]:
 
 
 def initial_covariance(config: Config, blocks: dict[str, int], std_pos_m: float, std_vel_m_s: float,
-                       std_rp_rad: float, std_yaw_rad: float, mag_data=None) -> np.ndarray:
-    """Diagonal P0 for the layout `blocks` ({"size": n, block name: offset}, engine.state_blocks)."""
+                       std_rp_rad: float, std_yaw_rad: float, hard_iron_sigma_T=None) -> np.ndarray:
+    """Diagonal P0 for the layout `blocks` ({"size": n, block name: offset}, engine.state_blocks);
+    hard_iron_sigma_T as for block_sigmas."""
     sig = np.zeros(blocks["size"])
     sig[blocks["pos"]:blocks["pos"] + 3] = std_pos_m
     sig[blocks["vel"]:blocks["vel"] + 3] = std_vel_m_s
     sig[blocks["att"]:blocks["att"] + 3] = [std_rp_rad, std_rp_rad, std_yaw_rad]
-    for name, s in block_sigmas(config, mag_data).items():
+    for name, s in block_sigmas(config, hard_iron_sigma_T).items():
         if name in blocks:
             sig[blocks[name]:blocks[name] + 3] = s
     return np.diag(np.square(sig))
@@ -81,7 +89,8 @@ def initial_state(ds: Dataset, config: Config, blocks: dict[str, int]) -> tuple[
         P0 = initial_covariance(config, blocks, pick(i.std_position_m, flt.std_position_m),
                                 pick(i.std_velocity_m_s, flt.std_velocity_m_s),
                                 pick(i.std_roll_pitch_rad, math.radians(flt.std_roll_pitch_deg)),
-                                pick(i.std_yaw_rad, math.radians(flt.std_yaw_deg)), ds.mag)
+                                pick(i.std_yaw_rad, math.radians(flt.std_yaw_deg)),
+                                dataset_hard_iron_prior_T(config, ds))
         init = InitialState(lat_rad=i.lat_rad, lon_rad=i.lon_rad, height_m=i.height_m,
                             vel_n_m_s=np.asarray(i.vel_ned_m_s, float), q_nb=quat_from_euler(i.euler_rad), P0=P0)
         return init, "initial state from the dataset"
@@ -96,7 +105,7 @@ def initial_state(ds: Dataset, config: Config, blocks: dict[str, int]) -> tuple[
     vel, std_vel, vel_how = _initial_velocity(ds, config, alignment, k)
     std_pos = float(np.nanmax(np.r_[g.std_ned_m[k], config.gnss.std_d_m]))
     P0 = initial_covariance(config, blocks, std_pos, std_vel, alignment.std_roll_pitch_rad, alignment.std_yaw_rad,
-                            ds.mag)
+                            dataset_hard_iron_prior_T(config, ds))
     bias = np.zeros(3)
     if alignment.gyro_bias_rad_s is not None and alignment.std_gyro_bias_rad_s is not None:
         prior = math.radians(math.hypot(config.imu.gyro_bias_deg_s, config.imu.gyro_markov_sigma_deg_s))

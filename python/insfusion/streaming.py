@@ -13,8 +13,8 @@ import numpy as np
 
 from . import geomag
 from .config import Config
-from .dataset import ImuData, MagData
-from .initial_state import BASE_BLOCKS, initial_covariance, quat_from_euler
+from .dataset import ImuData
+from .initial_state import BASE_BLOCKS, hard_iron_prior_T, initial_covariance, quat_from_euler
 from .params import InitialState
 
 
@@ -39,7 +39,7 @@ class Navigator:
         P0 = initial_covariance(
             self.config, state_blocks(params), std_position_m or flt.std_position_m, std_velocity_m_s or flt.std_velocity_m_s,
             std_roll_pitch_rad or math.radians(flt.std_roll_pitch_deg), std_yaw_rad or math.radians(flt.std_yaw_deg),
-            mag_data=MagData(t_s=np.zeros(0), field_b_T=np.zeros((0, 3)), calibrated=mag_calibrated))
+            hard_iron_sigma_T=hard_iron_prior_T(self.config, mag_calibrated))
         init = InitialState(lat_rad=lat_rad, lon_rad=lon_rad, height_m=height_m,
                             vel_n_m_s=np.asarray(vel_ned_m_s, float), q_nb=quat_from_euler(np.asarray(euler_rad, float)),
                             P0=P0)
