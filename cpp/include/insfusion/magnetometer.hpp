@@ -58,7 +58,7 @@ constexpr double kHardIronFitSpacingNoise = 8.0;                   // or 8 sigma
 /// solved in units of the field at the start of the phase (b / F0, c / F0^2: a well-conditioned L).
 inline void start_hard_iron_fit(MagFusionState& s, const Vec3& b_hat, const Mat3& P_b, double field_T) {
   const double f0 = field_T;
-  const double c_sigma = 2.0 * (b_hat.norm() + 3.0 * std::sqrt(P_b.diagonal().maxCoeff())) * field_T / (f0 * f0);
+  const double c_sigma = 2.0 * (b_hat.norm() + 3.0 * std::sqrt(P_b.diagonal().maxCoeff())) / f0;  // c's prior: wide
   s.fit_unit_T = f0;
   s.info.setZero();
   s.info.topLeftCorner<3, 3>() = (P_b / (f0 * f0)).inverse();

@@ -135,7 +135,7 @@ class Navigator {
   void apply_magnitude(const MagSample& s, UpdateStatus checks);
 
   /// Step 0 of §5a: the sample goes into the hard-iron sphere fit, which sets the hard-iron block.
-  void learn_hard_iron(const MagSample& s, const Vec3& m_n_hat, bool magnitude_ok);
+  void learn_hard_iron(const MagSample& s, const Vec3& m_used_b, const Vec3& m_n_hat, bool magnitude_ok);
 
   /// One block: statistics, gates (checks: the status of the checks made before, kUsed when
   /// passed), sequential Joseph update, feedback (§6, §7).
@@ -371,7 +371,7 @@ void Navigator<L>::apply_mag(const MagSample& s) {
   const Vec3 m_n_hat = s.model_n_T + est_.field_error_T;
   const bool magnitude_ok = magnitude_check_passes<L>(P_, m_used_b, m_n_hat, mp.gate_fraction);
   if (!hard_iron_learned(m_n_hat)) {  // the field strength alone until the hard iron is known (§5a)
-    learn_hard_iron(s, m_n_hat, magnitude_ok);
+    learn_hard_iron(s, m_used_b, m_n_hat, magnitude_ok);
     mag_state_.t_prev_s = s.t_s;
     return;
   }
@@ -396,11 +396,11 @@ void Navigator<L>::apply_mag(const MagSample& s) {
 }
 
 template <class L>
-void Navigator<L>::learn_hard_iron(const MagSample& s, const Vec3& m_n_hat, bool magnitude_ok) {
+void Navigator<L>::learn_hard_iron(const MagSample& s, const Vec3& m_used_b, const Vec3& m_n_hat, bool magnitude_ok) {
   if constexpr (L::kHasMagBias) {
     constexpr int b = at<L::kMagBias>();
     const double white = params_.mag.white_T;
-    const auto m = magnetometer_magnitude_block<L>(s.field_b_T - est_.mag_bias_T, m_n_hat, white, P_);
+    const auto m = magnetometer_magnitude_block<L>(m_used_b, m_n_hat, white, P_);
     const InnovationStats<1> st = innovation_stats(P_, m);
     add_record(s.t_s, MeasurementKind::kMagMagnitude, magnitude_ok ? UpdateStatus::kUsed : UpdateStatus::kGatedMagnitude,
                Vec3(m.z(0), NAN, NAN), Vec3(st.s_diag(0), NAN, NAN), st.nis);
