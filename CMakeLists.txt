@@ -26,6 +26,7 @@ option(INSFUSION_BUILD_PYTHON "Build the pybind11 module" ${_insfusion_python_de
 option(INSFUSION_NATIVE "Optimize for this machine's CPU (-march=native)" OFF)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(Threads REQUIRED)   # the smoother recomputes a stretch while it smooths the next
 
 # Where the C++ package is installed: under the prefix for a plain install; inside the Python
 # package for the wheel, so that `pip install` alone serves a C++ consumer
@@ -64,9 +65,9 @@ foreach(_mb false true)
     endforeach()
   endforeach()
 endforeach()
-add_library(insfusion STATIC cpp/src/batch.cpp ${_insfusion_layout_sources})
+add_library(insfusion STATIC cpp/src/batch.cpp cpp/src/smoother.cpp ${_insfusion_layout_sources})
 add_library(insfusion::insfusion ALIAS insfusion)
-target_link_libraries(insfusion PUBLIC insfusion_headers)
+target_link_libraries(insfusion PUBLIC insfusion_headers Threads::Threads)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(insfusion PRIVATE -Wall -Wextra)
   if(INSFUSION_NATIVE)

@@ -3,13 +3,44 @@
 #include <pybind11/pybind11.h>
 
 #include "convert.hpp"
+#include "insfusion/smoother.hpp"
 
 namespace insfusion::py_bind {
 
 namespace {
 
+/// The per-row state arrays of a batch run (§8 rows), allocated once and filled by the driver.
+struct StateArrays {
+  py::array_t<double> nav, std_dev, extra, cov, bias;
+  StateArrays(std::size_t rows, int n_states)
+      : nav({py::ssize_t(rows), py::ssize_t(kNavCols)}),
+        std_dev({py::ssize_t(rows), py::ssize_t(n_states)}),
+        extra({py::ssize_t(rows), py::ssize_t(n_states - kBaseStates)}),
+        cov({py::ssize_t(rows), py::ssize_t(3), py::ssize_t(3), py::ssize_t(3)}),
+        bias({py::ssize_t(rows), py::ssize_t(kBiasCols)}) {}
+  BatchOutputs outputs() {
+    BatchOutputs out;
+    out.nav = nav.mutable_data();
+    out.std_dev = std_dev.mutable_data();
+    out.cov_blocks = cov.mutable_data();
+    out.bias = bias.mutable_data();
+    out.extra = extra.mutable_data();
+    return out;
+  }
+  py::dict to_dict() const {
+    py::dict d;
+    d["nav"] = nav;
+    d["std"] = std_dev;
+    d["cov_blocks"] = cov;
+    d["bias"] = bias;
+    d["extra"] = extra;
+    return d;
+  }
+};
+
 py::dict run_batch_py(const py::object& params_obj, const py::object& init_obj, const py::array& imu,
-                      const py::array& gnss, const py::array& mag, const py::object& imu_increment_var) {
+                      const py::array& gnss, const py::array& mag, const py::object& imu_increment_var, bool smooth,
+                      long long checkpoint_rows) {
   const FilterParams params = params_from_py(params_obj);
   const InitialState init = initial_from_py(init_obj, params.layout);
   const int n_states = state_size(params.layout);
@@ -27,30 +58,26 @@ py::dict run_batch_py(const py::object& params_obj, const py::object& init_obj, 
       throw py::value_error("imu_increment_var: expected " + std::to_string(in.n_imu) + " rows (one per imu row), got " +
                             std::to_string(n_var));
   }
-  const auto n = static_cast<py::ssize_t>(in.n_imu);
-  py::array_t<double> nav({n, py::ssize_t(kNavCols)});
-  py::array_t<double> std_dev({n, py::ssize_t(n_states)});
-  py::array_t<double> extra({n, py::ssize_t(n_states - kBaseStates)});
-  py::array_t<double> cov({n, py::ssize_t(3), py::ssize_t(3), py::ssize_t(3)});
-  py::array_t<double> bias({n, py::ssize_t(kBiasCols)});
+  StateArrays filtered(in.n_imu, n_states);
   py::array_t<double> innov({static_cast<py::ssize_t>(innovation_capacity(in)), py::ssize_t(kInnovationCols)});
-  BatchOutputs out;
-  out.nav = nav.mutable_data();
-  out.std_dev = std_dev.mutable_data();
-  out.cov_blocks = cov.mutable_data();
-  out.bias = bias.mutable_data();
+  BatchOutputs out = filtered.outputs();
   out.innovations = innov.mutable_data();
-  out.extra = extra.mutable_data();
-  {
+  py::dict result = filtered.to_dict();
+  if (smooth) {
+    if (checkpoint_rows < 1) throw py::value_error("checkpoint_rows: expected at least 1, got " + std::to_string(checkpoint_rows));
+    StateArrays smoothed(in.n_imu, n_states);
+    BatchOutputs smoothed_out = smoothed.outputs();
+    SmootherSummary summary;
+    {
+      py::gil_scoped_release release;
+      summary = run_batch_smoothed(params, init, in, out, smoothed_out, static_cast<std::size_t>(checkpoint_rows));
+    }
+    result["smoothed"] = smoothed.to_dict();
+    result["smoothed"]["heading_hold_released"] = summary.heading_hold_released;
+  } else {
     py::gil_scoped_release release;
     run_batch(params, init, in, out);
   }
-  py::dict result;
-  result["nav"] = nav;
-  result["std"] = std_dev;
-  result["cov_blocks"] = cov;
-  result["bias"] = bias;
-  result["extra"] = extra;
   result["layout"] = layout_to_py(params.layout);
   result["innovations"] = innov[py::slice(0, static_cast<py::ssize_t>(out.n_innovations), 1)];
   return result;
@@ -74,10 +101,14 @@ py::array_t<double> free_inertial_py(const py::object& init_obj, const py::array
 
 void bind_batch(py::module_& m) {
   m.def("run_batch", &run_batch_py, py::arg("params"), py::arg("init"), py::arg("imu"), py::arg("gnss"),
-        py::arg("mag"), py::arg("imu_increment_var") = py::none(),
+        py::arg("mag"), py::arg("imu_increment_var") = py::none(), py::arg("smooth") = false,
+        py::arg("checkpoint_rows") = static_cast<long long>(kDefaultCheckpointRows),
         "Run the navigator over whole arrays (docs/algorithm.md §8-9); imu_increment_var (N,2) optional. "
         "Returns a dict: nav (N,10), std (N,n), cov_blocks (N,3,3,3), bias (N,6), extra (N,n-15: the "
-        "optional blocks' estimates in layout order), innovations (R,10), layout (block offsets).");
+        "optional blocks' estimates in layout order), innovations (R,10), layout (block offsets). "
+        "smooth=True adds 'smoothed': the same five row arrays from the fixed-interval smoother (§10), "
+        "which keeps a checkpoint every checkpoint_rows rows, and 'heading_hold_released' (bool: the smoother "
+        "ran on a pass of its own with the heading gain not held off roll and pitch).");
   m.def("layout", [](const py::object& params) { return layout_to_py(params_from_py(params).layout); },
         py::arg("params"), "The state layout the parameters choose: {'size': n, block name: offset, ...}.");
   m.def("free_inertial", &free_inertial_py, py::arg("init"), py::arg("imu"),

@@ -41,7 +41,8 @@ void kalman_predict(Eigen::Matrix<double, N, N>& P, const Eigen::Matrix<double, 
 }
 
 /// F X for the phi-model F of any layout: its navigation rows (0-8) are dense, every row below
-/// (biases, scale factors, magnetometer blocks: Gauss-Markov) is diagonal.
+/// (biases, scale factors, magnetometer blocks: Gauss-Markov) is diagonal. Phi = I + F dt
+/// (+ (F dt)^2 / 2) has the same structure, so Phi X is error_model_times(Phi, X) too.
 template <int N>
 Eigen::Matrix<double, N, N> error_model_times(const Eigen::Matrix<double, N, N>& F,
                                               const Eigen::Matrix<double, N, N>& X) {

@@ -31,6 +31,7 @@ struct MagnetometerParams {
   MagFusion fusion = MagFusion::kVector;
   double auto_window_s = 10.0;
   double learned_fraction = 0.1;     // horizontal hard-iron 1-sigma / horizontal field below which the attitude learns
+  bool heading_holds_tilt = true;    // heading mode's gain held off roll and pitch (§5a); the smoother's pass releases it (§10)
   MagErrorModel errors;
 };
 

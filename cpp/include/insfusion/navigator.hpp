@@ -12,11 +12,13 @@
 #include <Eigen/Eigenvalues>
 
 #include "insfusion/error_model.hpp"
+#include "insfusion/feedback.hpp"
 #include "insfusion/kalman.hpp"
 #include "insfusion/layout.hpp"
 #include "insfusion/magnetometer.hpp"
 #include "insfusion/measurements.hpp"
 #include "insfusion/mechanization.hpp"
+#include "insfusion/smoother_tape.hpp"
 
 namespace insfusion {
 
@@ -29,17 +31,6 @@ struct FilterParams {
   Vec3 lever_arm_b_m = Vec3::Zero();
   bool second_order_phi = false;
   double time_tolerance_s = 1e-6;
-};
-
-/// The estimates the filter feeds back into (§0.1, §7); those of blocks absent from the layout
-/// stay zero.
-struct SensorEstimates {
-  Vec3 gyro_bias_rad_s = Vec3::Zero();
-  Vec3 accel_bias_m_s2 = Vec3::Zero();
-  Vec3 mag_bias_T = Vec3::Zero();      // body FRD
-  Vec3 field_error_T = Vec3::Zero();   // NED
-  Vec3 gyro_scale = Vec3::Zero();
-  Vec3 accel_scale = Vec3::Zero();
 };
 
 /// A covariance of any layout, stored inline (no heap): rows = cols = the layout's size.
@@ -102,6 +93,8 @@ class Navigator {
   /// The records left by the last push call.
   int num_records() const { return num_records_; }
   const InnovationRecord& record(int i) const { return records_.at(i); }
+  /// Record what the smoother needs into tape from now on (§10); nullptr stops. Not owned.
+  void set_tape(SmootherTape<L>* tape) { tape_ = tape; }
 
  private:
   struct Pending {
@@ -197,6 +190,7 @@ class Navigator {
   int queue_size_ = 0;
   std::array<InnovationRecord, kRecordCapacity> records_{};
   int num_records_ = 0;
+  SmootherTape<L>* tape_ = nullptr;
 };
 
 template <class L>
@@ -335,6 +329,7 @@ void Navigator<L>::propagate(const Vec3& dtheta_raw_b, const Vec3& dvel_raw_b, d
     cur.dtheta_b = cur.dtheta_b.cwiseQuotient(Vec3::Ones() + est_.gyro_scale);
     cur.dvel_b = cur.dvel_b.cwiseQuotient(Vec3::Ones() + est_.accel_scale);
   }
+  if (tape_) tape_->open(t_s_, nav_, est_, P_);
   mechanize(nav_, cur, prev_, dt);
   omega_ib_b_ = cur.dtheta_b / dt;
   const Vec3 f_b = cur.dvel_b / dt;
@@ -343,10 +338,14 @@ void Navigator<L>::propagate(const Vec3& dtheta_raw_b, const Vec3& dvel_raw_b, d
   StateMat Q = process_noise(G_, qc_, dt);
   Q.diagonal().template segment<3>(L::kAtt).array() += var_att;
   Q.diagonal().template segment<3>(L::kVel).array() += var_vel;
-  if (params_.second_order_phi)
-    kalman_predict_trapezoidal(P_, transition_matrix(F_, dt, true), Q);
-  else
+  if (params_.second_order_phi) {
+    const StateMat Phi = transition_matrix(F_, dt, true);
+    kalman_predict_trapezoidal(P_, Phi, Q);
+    if (tape_) tape_->set_transition(Phi, P_);
+  } else {
     kalman_predict_first_order(P_, F_, dt, Q);
+    if (tape_) tape_->set_transition(transition_matrix(F_, dt, false), P_);
+  }
   prev_ = cur;
 }
 
@@ -390,7 +389,7 @@ void Navigator<L>::apply_mag(const MagSample& s) {
   const StateVec tilt_held = heading_gain_mask<L>();
   apply_block(s.t_s, MeasurementKind::kMagHeading,
               magnetometer_heading_block<L>(nav_, m_used_b, m_n_hat, mp.white_T, mp.errors.field_sigma_T),
-              mp.heading_nis_gate, checks, &tilt_held);
+              mp.heading_nis_gate, checks, mp.heading_holds_tilt ? &tilt_held : nullptr);
   // In heading mode the magnetometer blocks go on learning from the field strength (§5a).
   if constexpr (L::kHasMagBias || L::kHasFieldError) apply_magnitude(s, checks);
 }
@@ -411,6 +410,11 @@ void Navigator<L>::learn_hard_iron(const MagSample& s, const Vec3& m_used_b, con
     Vec3 b_hat;
     Mat3 P_b;
     if (!bin_hard_iron_sample(mag_state_, s.field_b_T, field, white, b_hat, P_b)) return;
+    if (tape_) {  // the feedback that makes the same change (§10)
+      StateVec dx = StateVec::Zero();
+      dx.template segment<3>(b) = b_hat - est_.mag_bias_T;
+      tape_->add_correction(dx);
+    }
     est_.mag_bias_T = b_hat;
     P_.template middleRows<3>(b).setZero();
     P_.template middleCols<3>(b).setZero();
@@ -429,22 +433,8 @@ void Navigator<L>::apply_magnitude(const MagSample& s, UpdateStatus checks) {
 
 template <class L>
 void Navigator<L>::feedback(const StateVec& x) {
-  const double rm = meridian_radius_m(nav_.lat_rad) + nav_.height_m;
-  const double rn = prime_vertical_radius_m(nav_.lat_rad) + nav_.height_m;
-  const double cos_lat = std::cos(nav_.lat_rad);
-  nav_.lat_rad -= x(L::kPos) / rm;
-  nav_.lon_rad -= x(L::kPos + 1) / (rn * cos_lat);
-  nav_.height_m += x(L::kPos + 2);
-  nav_.vel_n -= x.template segment<3>(L::kVel);
-  nav_.q_nb = (quat_from_rotvec(x.template segment<3>(L::kAtt)) * nav_.q_nb).normalized();
-  est_.gyro_bias_rad_s += x.template segment<3>(L::kGyroBias);
-  est_.accel_bias_m_s2 += x.template segment<3>(L::kAccelBias);
-  if constexpr (L::kHasMagBias) est_.mag_bias_T += x.template segment<3>(at<L::kMagBias>());
-  if constexpr (L::kHasFieldError) est_.field_error_T += x.template segment<3>(at<L::kFieldError>());
-  if constexpr (L::kHasScaleFactors) {
-    est_.gyro_scale += x.template segment<3>(at<L::kGyroScale>());
-    est_.accel_scale += x.template segment<3>(at<L::kAccelScale>());
-  }
+  apply_feedback<L>(x, nav_, est_);
+  if (tape_) tape_->add_correction(x);
 }
 
 template <class L>
