@@ -1,5 +1,5 @@
-"""The navigator: strapdown INS + closed-loop error-state EKF, streaming and batch
-(docs/algorithm.md §7-8).
+"""The navigator: strapdown INS + closed-loop error-state EKF, streaming (docs/algorithm.md
+§7-8; the batch driver over whole arrays is batch.py).
 
 Every IMU step compensates the increments with the bias and scale estimates (§3), mechanizes
 them (§3) and propagates P (§4); GNSS and magnetometer measurements are applied at their own
@@ -11,6 +11,16 @@ otherwise the checks and the mode decide
 between the vector and the heading block, and in heading mode with a magnetometer block the
 field-strength block follows the heading one (step 6). The error state has the layout of the
 FilterParams (§0.1, layout.py).
+
+When asked (record_nodes, batch.run_batch(smooth=True)) the navigator also keeps the nodes of
+the fixed-interval smoother (§10): before every propagation the node's state and P+, after it
+Phi and P-, and at every feedback its x; run_batch then runs the backward pass (smoother.py) and
+applies the smoothed errors to the stored states with the same feedback as the filter's
+(`feedback`).
+The heading block's gain is held off roll and pitch (§5, heading_holds_tilt, default true); when
+the filter used such an update, run_batch smooths the nodes of a forward pass of its own with the
+hold released (heading_holds_tilt = False: the full Kalman gain of §6), §10 "Heading-only
+updates".
 """
 from __future__ import annotations
 
@@ -19,8 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..params import (INNOVATION_COLUMNS, KIND_GNSS_POSITION, KIND_GNSS_VELOCITY, KIND_MAG,
-                      KIND_MAG_HEADING, KIND_MAG_MAGNITUDE, MAG_FUSION_AUTO, NAV_COLUMNS,
-                      STATUS_GATED, STATUS_STALE, STATUS_USED, FilterParams, InitialState)
+                      KIND_MAG_HEADING, KIND_MAG_MAGNITUDE, MAG_FUSION_AUTO, STATUS_GATED, STATUS_STALE, STATUS_USED, FilterParams, InitialState)
 from . import earth, error_model, kalman, magnetometer, measurements
 from .error_model import ACCEL_BIAS, ATT, GYRO_BIAS, K_ATT, POS, VEL
 from .layout import Layout, layout_of
@@ -29,7 +38,8 @@ from .rotation import euler_from_dcm, quat_from_rotvec, quat_multiply, quat_norm
 
 PENDING_CAPACITY = 64  # §8
 
-# §5, §6.2: the heading block gets no gain on the north and east tilt
+# §5, §6.2: the heading block gets no gain on the north and east tilt (while the hold is on,
+# Navigator(heading_holds_tilt=True), the default)
 HEADING_ZERO_GAIN_ROWS = (K_ATT + 0, K_ATT + 1)
 
 
@@ -47,6 +57,99 @@ def _initial_estimate(layout: Layout, name: str, value) -> np.ndarray:
     if not layout.has(name):
         return np.zeros(3)
     return np.asarray(value, dtype=float).reshape(3).copy()
+
+
+def feedback(state: NavState, estimates: np.ndarray,
+             x: np.ndarray) -> tuple[NavState, np.ndarray]:
+    """§7 on a state: correct the INS state and the estimates with the error vector x (n).
+    `estimates` (n - 9) are bg_hat, ba_hat and the estimates of the optional blocks in layout
+    order, the order of x[9:] (§0.1), every one of them corrected by `+= x[block]`:
+
+        lat -= dr_N / Rm,  lon -= dr_E / (Rn cos lat),  h += dr_D  (Rm, Rn, lat before it)
+        v_n -= dv,  q_nb = quat_from_rotvec(phi) * q_nb (normalized),  estimates += x[9:]
+
+    The filter's own feedback (Navigator._feedback) and the smoothed state of §10 (a stored
+    node with x = dxs) both go through here. Returns the new state and estimates."""
+    M_m, N_m = earth.radii(state.lat_rad)
+    Rm, Rn = M_m + state.height_m, N_m + state.height_m
+    dr = x[POS]
+    corrected = NavState(
+        lat_rad=state.lat_rad - dr[0] / Rm,
+        lon_rad=state.lon_rad - dr[1] / (Rn * np.cos(state.lat_rad)),
+        height_m=state.height_m + dr[2],
+        v_n=state.v_n - x[VEL],
+        q_nb=quat_normalize(quat_multiply(quat_from_rotvec(x[ATT]), state.q_nb)))
+    return corrected, estimates + x[GYRO_BIAS.start:]
+
+
+@dataclass
+class SmootherNodes:
+    """The nodes of the fixed-interval smoother (§10), J + 1 of them: node j is the filter's
+    state at t_j after every update there and before the propagation that leaves t_j.
+    Per node: t_s (J+1,), nav (J+1 NavState), estimates (J+1, n - 9: as in `feedback`),
+    P_plus (J+1, n, n), dx (J+1, n: the sum of the x fed back at the node, with the hard-iron
+    fit's bm_new - bm_old in kMagBias). Per propagation j -> j+1: Phi (J, n, n) and
+    P_minus (J, n, n), P_minus[j] = P-_{j+1}. The arguments of smoother.rts_backward."""
+    t_s: np.ndarray
+    nav: list[NavState]
+    estimates: np.ndarray
+    P_plus: np.ndarray
+    Phi: np.ndarray
+    P_minus: np.ndarray
+    dx: np.ndarray
+
+
+class _NodeRecorder:
+    """Keeps the nodes of §10 as the navigator runs: `close` stores the current node's state and
+    P+ before a propagation, `open_next` that propagation's Phi and P- and opens the next node;
+    `add_correction` adds an error vector to the current node's dx."""
+
+    def __init__(self, n: int):
+        self._t_s: list[float] = []
+        self._nav: list[NavState] = []
+        self._estimates: list[np.ndarray] = []
+        self._P_plus: list[np.ndarray] = []
+        self._Phi: list[np.ndarray] = []
+        self._P_minus: list[np.ndarray] = []
+        self._dx: list[np.ndarray] = [np.zeros(n)]      # node 0 is open
+
+    @property
+    def current(self) -> int:
+        """Index of the current (open) node."""
+        return len(self._dx) - 1
+
+    def add_correction(self, x: np.ndarray) -> None:
+        self._dx[-1] = self._dx[-1] + x
+
+    def close(self, t_s: float, state: NavState, estimates: np.ndarray, P: np.ndarray) -> None:
+        """The current node's state, before the propagation that leaves it."""
+        self._t_s.append(t_s)
+        self._nav.append(_copy_state(state))
+        self._estimates.append(estimates.copy())
+        self._P_plus.append(P.copy())
+
+    def open_next(self, Phi: np.ndarray, P_minus: np.ndarray) -> None:
+        """The propagation from the node just closed: its Phi and P-; the next node opens."""
+        self._Phi.append(Phi.copy())
+        self._P_minus.append(P_minus.copy())
+        self._dx.append(np.zeros_like(self._dx[-1]))
+
+    def nodes(self, t_s: float, state: NavState, estimates: np.ndarray,
+              P: np.ndarray) -> SmootherNodes:
+        """Every node, the current one as the last with the given state (the state now)."""
+        n = P.shape[0]
+        return SmootherNodes(
+            t_s=np.array(self._t_s + [t_s]),
+            nav=self._nav + [_copy_state(state)],
+            estimates=np.array(self._estimates + [estimates]).reshape(-1, n - GYRO_BIAS.start),
+            P_plus=np.array(self._P_plus + [P]),
+            Phi=np.array(self._Phi).reshape(-1, n, n),
+            P_minus=np.array(self._P_minus).reshape(-1, n, n),
+            dx=np.array(self._dx))
+
+
+def _copy_state(s: NavState) -> NavState:
+    return NavState(s.lat_rad, s.lon_rad, s.height_m, s.v_n.copy(), s.q_nb.copy())
 
 
 @dataclass
@@ -76,8 +179,16 @@ class Navigator:
     """Streaming engine (§8). t0_s is the time of the initial state (the batch driver passes
     the time of IMU sample 0)."""
 
-    def __init__(self, params: FilterParams, init: InitialState, t0_s: float = 0.0):
+    def __init__(self, params: FilterParams, init: InitialState, t0_s: float = 0.0,
+                 record_nodes: bool = False, heading_holds_tilt: bool = True):
+        """record_nodes: keep the nodes of the fixed-interval smoother (§10, smoother_nodes);
+        off by default (it stores three n x n matrices per propagation).
+        heading_holds_tilt: the heading block's gain is zeroed on the north and east tilt
+        (§5, the filter's, default); False releases it, the full Kalman gain of §6: the forward
+        pass the smoother runs on when the filter used a held heading update (§10 "Heading-only
+        updates"). Not a FilterParams field: the filter always holds."""
         self.params = params
+        self._heading_holds_tilt = bool(heading_holds_tilt)
         self._layout = layout_of(params)
         L = self._layout
         self._lever_b = np.asarray(params.lever_arm_b_m, dtype=float).copy()
@@ -111,6 +222,7 @@ class Navigator:
         self._pending: list[_Pending] = []
         self._push_count = 0
         self._records: list[list[float]] = []
+        self._nodes = _NodeRecorder(L.n) if record_nodes else None
 
     # ---- state accessors ------------------------------------------------------------------
     @property
@@ -184,6 +296,44 @@ class Navigator:
         by_name = {"mag_bias": self._bm_hat_T, "field_error": self._en_hat_T,
                    "gyro_scale": self._sg_hat, "accel_scale": self._sa_hat}
         return np.concatenate([np.zeros(0)] + [by_name[b] for b in self._layout.extra_blocks])
+
+    @property
+    def heading_holds_tilt(self) -> bool:
+        """Whether the heading block's gain is held off roll and pitch (§5; §10)."""
+        return self._heading_holds_tilt
+
+    @property
+    def node_index(self) -> int:
+        """Index of the current smoother node (§10): the number of propagations so far. Needs
+        record_nodes."""
+        return self._recorder().current
+
+    def smoother_nodes(self) -> SmootherNodes:
+        """The smoother's nodes so far (§10), the current node (the state now) last. Needs
+        record_nodes."""
+        return self._recorder().nodes(self._t_s, self._state, self._estimate_vector(), self._P)
+
+    def _recorder(self) -> _NodeRecorder:
+        if self._nodes is None:
+            raise RuntimeError("the navigator does not record the smoother's nodes "
+                               "(Navigator(..., record_nodes=True))")
+        return self._nodes
+
+    def _estimate_vector(self) -> np.ndarray:
+        """bg_hat, ba_hat and the optional blocks' estimates in layout order: the order of
+        x[9:] (§0.1, `feedback`)."""
+        return np.concatenate([self._bg_hat_rad_s, self._ba_hat_m_s2, self.extra_estimates])
+
+    def _set_estimate_vector(self, estimates: np.ndarray) -> None:
+        L = self._layout
+        k0 = GYRO_BIAS.start
+        self._bg_hat_rad_s = estimates[GYRO_BIAS.start - k0:GYRO_BIAS.stop - k0].copy()
+        self._ba_hat_m_s2 = estimates[ACCEL_BIAS.start - k0:ACCEL_BIAS.stop - k0].copy()
+        for name, attr in (("mag_bias", "_bm_hat_T"), ("field_error", "_en_hat_T"),
+                           ("gyro_scale", "_sg_hat"), ("accel_scale", "_sa_hat")):
+            if L.has(name):
+                block = L[name]
+                setattr(self, attr, estimates[block.start - k0:block.stop - k0].copy())
 
     @property
     def mag_mode(self) -> int:
@@ -310,6 +460,8 @@ class Navigator:
         """Mechanize (§3) and propagate P (§4) from the state time to t_new_s; var_att, var_vel:
         this step's share of the increment variance (§8)."""
         dt_s = t_new_s - self._t_s
+        if self._nodes is not None:   # §10: the node this propagation leaves
+            self._nodes.close(self._t_s, self._state, self._estimate_vector(), self._P)
         # §3 compensation; without the scale blocks the division is skipped (same numbers)
         dtheta_b = dtheta_raw_b - self._bg_hat_rad_s * dt_s
         dvel_b = dvel_raw_b - self._ba_hat_m_s2 * dt_s
@@ -336,6 +488,8 @@ class Navigator:
         Qd = (error_model.discrete_noise(Phi, G, self._Qc, dt_s)
               + error_model.discrete_noise(Phi, self._increment_input, Qc_increment, dt_s))
         self._P = error_model.propagate_covariance(self._P, Phi, Qd)
+        if self._nodes is not None:   # §10: Phi_j and P-_{j+1}
+            self._nodes.open_next(Phi, self._P)
         self._t_s = t_new_s
 
     def _apply(self, t_s: float, measurement) -> None:
@@ -389,7 +543,7 @@ class Navigator:
         z, H, R = measurements.magnetometer_heading(self._state, m_used_b_T, m_n_hat_T,
                                                     p.mag_white_T, p.field_error_sigma_T, L)
         self._mag_block(t_s, KIND_MAG_HEADING, z, H, R, p.mag_heading_nis_gate, failed_check,
-                        HEADING_ZERO_GAIN_ROWS)
+                        HEADING_ZERO_GAIN_ROWS if self._heading_holds_tilt else ())
         if self._has_mag_block:
             # step 6: the field-strength block at the estimates and the P after the heading
             # block (whatever became of it), with the status of checks 1 and 2, else the heading
@@ -428,6 +582,11 @@ class Navigator:
                 self._hard_iron_fit, sample.m_b_T, F_T, p.mag_white_T)
             if entered:
                 bm_hat_T, P_mb = magnetometer.hard_iron_fit_solution(self._hard_iron_fit)
+                if self._nodes is not None:
+                    # §10: the feedback that would have made the same change
+                    x = np.zeros(L.n)
+                    x[mb] = bm_hat_T - self._bm_hat_T
+                    self._nodes.add_correction(x)
                 self._bm_hat_T = bm_hat_T
                 P = self._P.copy()
                 P[mb, :] = 0.0
@@ -461,27 +620,12 @@ class Navigator:
         return result.accepted
 
     def _feedback(self, x: np.ndarray) -> None:
-        """Correct the INS and the bias estimates with x; x is then implicitly reset (§7)."""
-        s = self._state
-        M_m, N_m = earth.radii(s.lat_rad)
-        Rm, Rn = M_m + s.height_m, N_m + s.height_m
-        dr = x[POS]
-        self._state = NavState(
-            lat_rad=s.lat_rad - dr[0] / Rm,
-            lon_rad=s.lon_rad - dr[1] / (Rn * np.cos(s.lat_rad)),
-            height_m=s.height_m + dr[2],
-            v_n=s.v_n - x[VEL],
-            q_nb=quat_normalize(quat_multiply(quat_from_rotvec(x[ATT]), s.q_nb)))
-        self._bg_hat_rad_s = self._bg_hat_rad_s + x[GYRO_BIAS]
-        self._ba_hat_m_s2 = self._ba_hat_m_s2 + x[ACCEL_BIAS]
-        L = self._layout
-        if L.has("mag_bias"):
-            self._bm_hat_T = self._bm_hat_T + x[L["mag_bias"]]
-        if L.has("field_error"):
-            self._en_hat_T = self._en_hat_T + x[L["field_error"]]
-        if L.has("gyro_scale"):
-            self._sg_hat = self._sg_hat + x[L["gyro_scale"]]
-            self._sa_hat = self._sa_hat + x[L["accel_scale"]]
+        """Correct the INS and the estimates with x (§7, `feedback`); x is then implicitly
+        reset. With the smoother's nodes, x adds to the current node's dx (§10)."""
+        self._state, estimates = feedback(self._state, self._estimate_vector(), x)
+        self._set_estimate_vector(estimates)
+        if self._nodes is not None:
+            self._nodes.add_correction(x)
 
     def _record_stale(self, t_s: float, measurement) -> None:
         """A measurement older than the state: one status -1 record per block it would have
@@ -514,91 +658,3 @@ class Navigator:
         z3[:len(z)], S3[:len(S_diag)] = z, S_diag
         self._records.append([t_s, kind, status, *z3, *S3, nis])
 
-
-def run_batch(params: FilterParams, init: InitialState, imu: np.ndarray, gnss: np.ndarray,
-              mag: np.ndarray, imu_increment_var: np.ndarray | None = None) -> dict:
-    """Run whole arrays (§8, §9): imu (N, 7), gnss (M, 13), mag (K, 7); gnss or mag may have
-    0 rows; imu_increment_var (N, 2) [var_att (rad^2), var_vel ((m/s)^2)] or None (zeros).
-    Returns nav (N, 10), std (N, n), cov_blocks (N, 3, 3, 3: position, velocity, attitude),
-    bias (N, 6: bg_hat, ba_hat), extra (N, n - 15: the estimates of the optional blocks in
-    layout order, bm_hat, en_hat, sg_hat, sa_hat, those present) and innovations (R, 10):
-    at most 2 n_gnss + 2 n_mag records (§8; here a list, no fixed capacity)."""
-    imu = np.asarray(imu, dtype=float).reshape(-1, 7)
-    gnss = np.asarray(gnss, dtype=float).reshape(-1, 13)
-    mag = np.asarray(mag, dtype=float).reshape(-1, 7)
-    n = imu.shape[0]
-    increment_var = _increment_var(imu_increment_var, n)
-    tol = params.time_tolerance_s
-    nav = Navigator(params, init, t0_s=imu[0, 0])
-
-    gnss_queue = _DueInArrayOrder(gnss[:, 0])
-    mag_queue = _DueInArrayOrder(mag[:, 0])
-
-    def push_due(t_limit_s: float) -> None:
-        for i in gnss_queue.take_due(t_limit_s):
-            row = gnss[i]
-            nav.push_gnss(row[0], row[1], row[2], row[3], row[4:7], row[7:10], row[10:13])
-        for i in mag_queue.take_due(t_limit_s):
-            row = mag[i]
-            nav.push_mag(row[0], row[1:4], row[4:7])
-
-    out_nav = np.empty((n, len(NAV_COLUMNS)))
-    layout = nav.layout
-    out_std = np.empty((n, layout.n))
-    out_cov = np.empty((n, 3, 3, 3))
-    out_bias = np.empty((n, 6))
-    out_extra = np.empty((n, layout.n_extra))
-
-    def store(k: int) -> None:
-        P = nav.P
-        out_nav[k] = nav.nav_row()
-        out_std[k] = np.sqrt(np.diag(P))
-        out_cov[k, 0], out_cov[k, 1], out_cov[k, 2] = P[POS, POS], P[VEL, VEL], P[ATT, ATT]
-        out_bias[k, :3] = nav.gyro_bias_rad_s
-        out_bias[k, 3:] = nav.accel_bias_m_s2
-        out_extra[k] = nav.extra_estimates
-
-    # sample 0 sets t_0 and the initial state; measurements within tol of t_0 apply to it
-    push_due(imu[0, 0] + tol)
-    store(0)
-    for k in range(1, n):
-        t_k = imu[k, 0]
-        push_due(t_k + tol)
-        nav.push_imu(t_k, imu[k, 1:4], imu[k, 4:7], *increment_var[k])
-        store(k)
-
-    return {"nav": out_nav, "std": out_std, "cov_blocks": out_cov, "bias": out_bias,
-            "extra": out_extra, "innovations": nav.records}
-
-
-def _increment_var(imu_increment_var: np.ndarray | None, n: int) -> np.ndarray:
-    """The batch driver's (N, 2) increment variances (§8, §9), zeros when absent; row 0 is
-    ignored by the driver but must be valid all the same."""
-    if imu_increment_var is None:
-        return np.zeros((n, 2))
-    var = np.asarray(imu_increment_var, dtype=float)
-    if var.shape != (n, 2):
-        raise ValueError(f"imu_increment_var: shape {var.shape}, expected ({n}, 2) (one row per "
-                         "IMU sample)")
-    bad = np.argwhere(~(np.isfinite(var) & (var >= 0.0)))
-    if bad.size:
-        row, col = (int(i) for i in bad[0])
-        raise ValueError(f"imu_increment_var: row {row}, column {col} is {var[row, col]!r}: "
-                         "must be finite and >= 0")
-    return var
-
-
-class _DueInArrayOrder:
-    """Hands out, in array order, the indices not yet taken whose time is <= a limit that
-    only grows (§8: 'push every fix with t_m <= t_k + tol not yet pushed')."""
-
-    def __init__(self, t_s: np.ndarray):
-        self._by_time = np.argsort(t_s, kind="stable")
-        self._t_sorted_s = t_s[self._by_time]
-        self._next = 0
-
-    def take_due(self, t_limit_s: float) -> np.ndarray:
-        end = max(self._next, int(np.searchsorted(self._t_sorted_s, t_limit_s, side="right")))
-        due = np.sort(self._by_time[self._next:end])
-        self._next = end
-        return due
