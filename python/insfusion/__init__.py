@@ -18,10 +18,11 @@ __all__ = ["Config", "ConfigError", "Dataset", "DatasetError", "Navigator", "rea
            "simulate", "write_dataset", "free_inertial"]
 
 
-def run(dataset, config=None, engine: str = "cpp"):
-    """Run the navigator on a Dataset (see insfusion.engine.run)."""
+def run(dataset, config=None, engine: str = "cpp", smooth: bool = False):
+    """Run the navigator on a Dataset; with smooth=True returns (filtered, smoothed) Solutions
+    (see insfusion.engine.run)."""
     from .engine import run as _run
-    return _run(dataset, config, engine)
+    return _run(dataset, config, engine, smooth)
 
 
 def simulate(config=None, mode=None, seed: int = 0, **kwargs):

@@ -52,8 +52,13 @@ def cmd_run(args) -> int:
     if args.roll_pitch_from_log:
         from .initial_state import with_roll_pitch_from_log
         ds = with_roll_pitch_from_log(ds, config)
-    solution = run(ds, config, engine=args.engine)
+    if args.smooth:
+        solution, smoothed = run(ds, config, engine=args.engine, smooth=True)
+    else:
+        solution, smoothed = run(ds, config, engine=args.engine), None
     path = solution.write(args.out)
+    if smoothed is not None:
+        path = f"{path} and {smoothed.write_table(Path(args.out) / 'smoothed.csv')}"
     # summary.txt: what was read (rates, gaps, conversions and drops: the reader's notes), then
     # how the run started and what the filter used and rejected
     run_lines = solution.notes[len(ds.notes):]
@@ -122,6 +127,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write report.md with figures (track, attitude and biases with 3 sigma, innovations)")
     p.add_argument("--mag-calibration", default=None, metavar="CAL.toml",
                    help="calibrate the magnetometer samples first (hard and soft iron from insfusion magcal)")
+    p.add_argument("--smooth", action="store_true",
+                   help="also write smoothed.csv (the columns of solution.csv) from the fixed-interval "
+                        "smoother over the whole log")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("magcal", help="fit the magnetometer's hard and soft iron to a log (writes CAL.toml)")
@@ -153,6 +161,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--no-compare", action="store_true",
                    help="do not also run the report's own 15-state filter on the same data")
+    p.add_argument("--no-smooth", action="store_true",
+                   help="do not also run the fixed-interval smoother after insfusion's filter")
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser("evaluate", help="metrics of a solution against a truth")

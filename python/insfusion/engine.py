@@ -79,15 +79,17 @@ def prepare(ds: Dataset, config: Config, engine: str = "cpp") -> EngineInputs:
                         notes=notes, imu_increment_var=extra.var if np.any(extra.var) else None)
 
 
-def run_engine(inputs: EngineInputs, engine: str = "cpp") -> dict:
-    """The engine's output arrays (docs/algorithm.md §8) and its state layout, out["layout"]."""
+def run_engine(inputs: EngineInputs, engine: str = "cpp", smooth: bool = False) -> dict:
+    """The engine's output arrays (docs/algorithm.md §8) and its state layout, out["layout"]; with
+    smooth, out["smoothed"] holds the smoother's rows (§10) under the same keys."""
     if engine == "cpp":
         from . import _core
         out = _core.run_batch(inputs.params, inputs.init, inputs.imu, inputs.gnss, inputs.mag,
-                              inputs.imu_increment_var)
+                              inputs.imu_increment_var, smooth=smooth)
     elif engine == "reference":
-        from .reference.navigator import run_batch
-        out = run_batch(inputs.params, inputs.init, inputs.imu, inputs.gnss, inputs.mag, inputs.imu_increment_var)
+        from .reference.batch import run_batch
+        out = run_batch(inputs.params, inputs.init, inputs.imu, inputs.gnss, inputs.mag, inputs.imu_increment_var,
+                        smooth=smooth)
     else:
         raise ValueError(f"unknown engine '{engine}'; expected one of {', '.join(ENGINES)}")
     out["layout"] = state_blocks(inputs.params, engine)
@@ -131,11 +133,13 @@ def summarize_updates(innovations: np.ndarray) -> list[str]:
     return lines
 
 
-def run(ds: Dataset, config: Config | None = None, engine: str = "cpp") -> Solution:
-    """Run the navigator on a dataset; returns the Solution (states, 1-sigma, biases, innovations)."""
+def run(ds: Dataset, config: Config | None = None, engine: str = "cpp", smooth: bool = False):
+    """Run the navigator on a dataset; returns the Solution (states, 1-sigma, biases, innovations),
+    or with smooth=True the pair (filtered, smoothed): the smoothed Solution has the filter's rows
+    from the fixed-interval smoother (docs/algorithm.md §10) and shares its innovations."""
     config = config or Config.preset("paper")
     inputs = prepare(ds, config, engine)
-    out = run_engine(inputs, engine)
+    out = run_engine(inputs, engine, smooth)
     consider_unestimated_errors(out, config, inputs.gnss)
     notes = list(ds.notes) + inputs.notes + summarize_updates(out["innovations"])
     considered = unestimated_gnss_position_variance(config, inputs.gnss)
@@ -147,4 +151,16 @@ def run(ds: Dataset, config: Config | None = None, engine: str = "cpp") -> Solut
         notes.append("magnetometer present but not used (filter.use_mag = false)")
     if ds.mag is None:
         notes.append("no magnetometer data: heading is observable only through GNSS in motion")
-    return Solution.from_engine(out, notes=notes, engine=engine)
+    filtered = Solution.from_engine(out, notes=notes, engine=engine)
+    if not smooth:
+        return filtered
+    consider_unestimated_errors(out["smoothed"], config, inputs.gnss)
+    smoothed_out = {**out["smoothed"], "innovations": out["innovations"], "layout": out["layout"]}
+    how = ["smoothed: fixed-interval Rauch-Tung-Striebel smoother over the whole run (docs/algorithm.md §10); the "
+           "innovations are the filter's"]
+    if out["smoothed"]["heading_hold_released"]:
+        how.append("smoothed: the filter fused heading-only magnetometer samples with their gain held off roll and "
+                   "pitch, which a backward pass cannot use; the smoother ran on a forward pass of its own with the "
+                   "full gain (docs/algorithm.md §10)")
+    smoothed = Solution.from_engine(smoothed_out, engine=engine, notes=notes + how)
+    return filtered, smoothed

@@ -102,13 +102,19 @@ class Solution:
             *[a for name in self.block_estimates for a in (self.block_estimates[name] * OPTIONAL_BLOCK_COLUMNS[name][1],
                                                            self.block_std[name] * OPTIONAL_BLOCK_COLUMNS[name][1])]])
 
+    def write_table(self, path: str | Path) -> Path:
+        """Write the solution.csv columns (self.columns()) to path."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "w", encoding="utf-8") as out:
+            out.write(",".join(self.columns()) + "\n")
+            np.savetxt(out, self.table(), delimiter=",", fmt="%.12g")
+        return path
+
     def write(self, folder: str | Path) -> Path:
         """Write solution.csv, innovations.csv and summary.txt into folder."""
         folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        with open(folder / "solution.csv", "w", encoding="utf-8") as out:
-            out.write(",".join(self.columns()) + "\n")
-            np.savetxt(out, self.table(), delimiter=",", fmt="%.12g")
+        self.write_table(folder / "solution.csv")
         with open(folder / "innovations.csv", "w", encoding="utf-8") as out:
             out.write(",".join(INNOVATION_COLUMNS) + "\n")
             np.savetxt(out, self.innovations, delimiter=",", fmt="%.12g")

@@ -20,6 +20,30 @@ def test_reproduce_json_schema(tmp_path):
     assert data["insfusion"]["horizontal_position_m"] > 0
     assert {"position", "velocity", "attitude", "bounds_95"} <= set(data["nees"])
     assert (tmp_path / "rep" / "report.md").is_file() and (tmp_path / "rep" / "errors.png").is_file()
+    # the smoother's row beside the filter's, with its own NEES, in the JSON and the report
+    assert set(data["smoothed"]) == set(data["insfusion"])
+    assert 0 < data["smoothed"]["velocity_m_s"] < data["insfusion"]["velocity_m_s"]
+    assert {"position", "velocity", "attitude", "bounds_95"} <= set(data["nees_smoothed"])
+    report = (tmp_path / "rep" / "report.md").read_text()
+    assert "insfusion smoothed" in report and "NEES of the smoother" in report
+
+
+def test_reproduce_no_smooth_leaves_the_smoother_out(tmp_path):
+    out = tmp_path / "t.json"
+    assert main(["reproduce", "--runs", "1", "--modes", "urban", "--duration", "30", "--jobs", "1", "--quiet",
+                 "--no-compare", "--no-smooth", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert "smoothed" not in data and "nees_smoothed" not in data
+
+
+def test_run_smooth_writes_smoothed_csv_with_the_solution_columns(tmp_path):
+    assert main(["simulate", "--mode", "urban", "--seed", "4", "--duration", "40", "--out", str(tmp_path / "ds")]) == 0
+    assert main(["run", str(tmp_path / "ds"), "--out", str(tmp_path / "sol"), "--smooth"]) == 0
+    solution = (tmp_path / "sol" / "solution.csv").read_text().splitlines()
+    smoothed = (tmp_path / "sol" / "smoothed.csv").read_text().splitlines()
+    assert smoothed[0] == solution[0] and len(smoothed) == len(solution)
+    assert smoothed[1] != solution[1] and smoothed[-1] == solution[-1]   # the smoother ends on the filter
+    assert main(["evaluate", str(tmp_path / "sol" / "smoothed.csv"), "--truth", str(tmp_path / "ds")]) == 0
 
 
 def test_evaluate_and_plot_on_written_files(tmp_path, capsys):

@@ -53,11 +53,14 @@ def cmd_reproduce(args) -> int:
     compare = {} if args.no_compare else {REPORT_FILTER: report_filter(config)}
     table = run_study(config, modes, args.runs, duration_s=args.duration, jobs=args.jobs,
                       scheduler=args.scheduler, seed0=args.seed, skip_s=args.skip,
-                      series=bool(args.report), progress=not args.quiet, compare=compare)
+                      series=bool(args.report), progress=not args.quiet, compare=compare,
+                      smooth=not args.no_smooth)
     print(f"insfusion reproduce: configuration {config.name}, {args.runs} run(s) x {len(modes)} mode(s) "
           f"({', '.join(modes)}), {table['elapsed_s']:.1f} s")
     print(side_by_side(table))
     print(nees_text(table["nees"]))
+    if "nees_smoothed" in table:
+        print(nees_text(table["nees_smoothed"], "the smoother"))
     print(nis_text(table["nis"]))
     for name, c in table["compare"].items():
         print(nees_text(c["nees"], name))

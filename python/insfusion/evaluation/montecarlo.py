@@ -39,6 +39,7 @@ class Task:
     skip_s: float = 0.0
     series: bool = False
     compare: tuple[tuple[str, Config], ...] = ()   # other filters run on the same data
+    smooth: bool = False                           # also the smoother after the filter (its rows: "smoothed")
 
 
 def seeds_for(modes: list[str], runs: int, seed0: int = 1) -> list[tuple[str, int]]:
@@ -57,16 +58,18 @@ def run_task(task: Task) -> dict:
     ds = simulate(config, mode=task.mode, seed=task.seed, duration_s=task.duration_s)
     step = max(int(round(config.imu.rate_hz / config.gnss.rate_hz)), 1)   # NEES kept at the GNSS rate
 
-    def evaluate(filter_config: Config):
-        sol = run(ds, filter_config)
+    def evaluate(sol):
         err = nav_errors(sol.trajectory, ds.truth)
         ne = nees(err, sol.cov_blocks)
-        return sol, err, ne, {"metrics": metrics_from_errors(err, task.skip_s),
-                              "nees": {k: v[::step] for k, v in ne.items()}, "nis": nis_by_sensor(sol.innovations)}
+        return err, ne, {"metrics": metrics_from_errors(err, task.skip_s),
+                         "nees": {k: v[::step] for k, v in ne.items()}, "nis": nis_by_sensor(sol.innovations)}
 
-    sol, err, ne, own = evaluate(config)
+    sol, smoothed = run(ds, config, smooth=True) if task.smooth else (run(ds, config), None)
+    err, ne, own = evaluate(sol)
     out = {"mode": task.mode, "seed": task.seed, **own, "nees_t_s": err.t_s[::step]}
-    out["compare"] = {name: evaluate(other)[3] for name, other in task.compare}
+    if smoothed is not None:
+        out["smoothed"] = evaluate(smoothed)[2]
+    out["compare"] = {name: evaluate(run(ds, other))[2] for name, other in task.compare}
     g = gnss_errors(ds)
     out["gnss_metrics"] = None if g is None else metrics_from_errors(g, task.skip_s, GNSS_KEYS)
     ins = ins_only_trajectory(ds, config)
@@ -154,9 +157,10 @@ def _execute(tasks: list[Task], jobs: int, scheduler: str | None, progress: Prog
 
 def run_study(config: Config, modes: list[str], runs: int, duration_s: float | None = None, jobs: int | None = None,
               scheduler: str | None = None, seed0: int = 1, skip_s: float = 0.0, series: bool = True,
-              progress: bool = True, compare: dict[str, Config] | None = None) -> dict:
+              progress: bool = True, compare: dict[str, Config] | None = None, smooth: bool = False) -> dict:
     """The whole study: returns the table dict (see `aggregate`) plus the runs' results under "results".
-    `compare` runs other filters on the same simulated data (their rows under table["compare"])."""
+    `compare` runs other filters on the same simulated data (their rows under table["compare"]);
+    `smooth` also runs the smoother after the filter (rows under table["smoothed"])."""
     if runs < 1:
         raise ValueError(f"runs: expected at least 1, got {runs}")
     if not modes:
@@ -166,7 +170,7 @@ def run_study(config: Config, modes: list[str], runs: int, duration_s: float | N
     tasks = []
     for mode, seed in seeds_for(modes, runs, seed0):
         tasks.append(Task(config, mode, seed, duration_s, skip_s, series and mode not in first,
-                          tuple((compare or {}).items())))
+                          tuple((compare or {}).items()), smooth))
         first.add(mode)
     t0 = time.perf_counter()
     results = _execute(tasks, jobs, scheduler, Progress(len(tasks), enabled=progress))
@@ -184,7 +188,8 @@ def _rows(per_run: list[dict]) -> dict:
 
 
 def aggregate(results: list[dict], modes: list[str], runs: int) -> dict:
-    """{"paper", "insfusion", "gnss_only", "ins_only", "nees", "nis", "runs", "modes", "per_mode", "statistics"}."""
+    """{"paper", "insfusion", "gnss_only", "ins_only", "nees", "nis", "runs", "modes", "per_mode", "statistics"},
+    and with the smoother run, "smoothed" (rows as "insfusion") and "nees_smoothed"."""
     integ = _rows([r["metrics"] for r in results])
     gnss = _rows([r["gnss_metrics"] for r in results if r["gnss_metrics"] is not None])
     ins = _rows([r["ins_metrics"] for r in results])
@@ -196,9 +201,16 @@ def aggregate(results: list[dict], modes: list[str], runs: int) -> dict:
                       "nees": summarize_nees([r["compare"][name]["nees"] for r in results]),
                       "nis": average_nis([r["compare"][name]["nis"] for r in results])}
                for name in (results[0].get("compare", {}) if results else {})}
-    return {"paper": dict(PAPER_TABLE1), "insfusion": integ["rms"], "gnss_only": gnss["rms"], "ins_only": ins["rms"],
+    smoothed = {}
+    if results and "smoothed" in results[0]:
+        rows = _rows([r["smoothed"]["metrics"] for r in results])
+        smoothed = {"smoothed": rows["rms"], "nees_smoothed": summarize_nees([r["smoothed"]["nees"] for r in results])}
+        integ["stats_smoothed"] = rows["stats"]
+    return {"paper": dict(PAPER_TABLE1), "insfusion": integ["rms"], **smoothed,
+            "gnss_only": gnss["rms"], "ins_only": ins["rms"],
             "compare": compare,
             "nees": summarize_nees([r["nees"] for r in results]), "nis": average_nis([r["nis"] for r in results]),
             "runs": runs, "modes": list(modes), "per_mode": per_mode,
-            "statistics": {"insfusion": integ["stats"], "gnss_only": gnss["stats"], "ins_only": ins["stats"]},
+            "statistics": {"insfusion": integ["stats"], "gnss_only": gnss["stats"], "ins_only": ins["stats"],
+                           **({"smoothed": integ["stats_smoothed"]} if smoothed else {})},
             "ins_only_horizontal_error_at_s": growth, "seeds": [r["seed"] for r in results]}

@@ -209,7 +209,9 @@ def write_study_report(table: dict, folder: str | Path, config_name: str = "") -
              f"Configuration: {config_name or 'preset paper'}; {table['runs']} run(s) × modes "
              f"{', '.join(table['modes'])} ({len(results)} runs); seeds {table.get('seeds')}.", "",
              "RMS per run averaged over the runs (definitions: docs/results.md).", "",
-             side_by_side(table, markdown=True), "", "```", nees_text(table["nees"]), nis_text(table["nis"]),
+             side_by_side(table, markdown=True), "", "```", nees_text(table["nees"]),
+             *([nees_text(table["nees_smoothed"], "the smoother")] if "nees_smoothed" in table else []),
+             nis_text(table["nis"]),
              *[nees_text(c["nees"], name) for name, c in table.get("compare", {}).items()], "```", "",
              "Per mode (RMS):", ""]
     from .metrics import TABLE_KEYS

@@ -20,9 +20,11 @@ def _fmt(v, key: str) -> str:
 
 
 def side_by_side(table: dict, markdown: bool = False) -> str:
-    """Rows: Table 1 quantities; columns: report, insfusion, the filters compared on the same data
-    (e.g. the report's own 15-state filter), GNSS alone, INS alone."""
+    """Rows: Table 1 quantities; columns: report, insfusion (and its smoother, when run), the
+    filters compared on the same data (e.g. the report's own 15-state filter), GNSS alone, INS alone."""
     cols = [("report (Table 1)", table["paper"]), ("insfusion", table["insfusion"])]
+    if "smoothed" in table:
+        cols.append(("insfusion smoothed", table["smoothed"]))
     cols += [(name, c["rms"]) for name, c in table.get("compare", {}).items()]
     cols += [("GNSS alone", table.get("gnss_only", {})), ("INS alone", table.get("ins_only", {}))]
     head = ["quantity (RMS)"] + [c for c, _ in cols]
