@@ -215,3 +215,50 @@ def test_load_detects_kfgins_files(tmp_path):
     assert b.initial is not None
     c = load(files["gnss"])
     assert c.imu.t_s.size == 0 and c.gnss.t_s.size == ds.gnss.t_s.size
+
+
+# Every key KF-GINS reads from its YAML (its configuration loader), with the shape it expects.
+KFGINS_VECTOR_KEYS = ("initpos", "initvel", "initatt", "initposstd", "initvelstd", "initattstd", "initgyrbias",
+                      "initaccbias", "initgyrscale", "initaccscale", "initbgstd", "initbastd", "initsgstd",
+                      "initsastd", "antlever")
+KFGINS_NOISE_KEYS = ("arw", "vrw", "gbstd", "abstd", "gsstd", "asstd")
+
+
+def test_written_configuration_carries_every_key_kfgins_reads_as_plain_numbers(tmp_path):
+    import yaml
+    from insfusion import Config
+    sensors = Config.preset("paper")
+    files = write_kfgins(synthetic_dataset(), tmp_path, sensors=sensors)
+    cfg = yaml.safe_load(files["config"].read_text())
+    for key in ("imupath", "gnsspath", "outputpath"):
+        assert isinstance(cfg[key], str) and cfg[key]
+    for key in ("imudatalen", "imudatarate"):
+        assert type(cfg[key]) is int
+    for key in ("starttime", "endtime"):
+        assert type(cfg[key]) in (int, float)
+    for key in KFGINS_VECTOR_KEYS:
+        assert len(cfg[key]) == 3 and all(type(a) in (int, float) for a in cfg[key]), key
+    for key in KFGINS_NOISE_KEYS:
+        assert len(cfg["imunoise"][key]) == 3 and all(type(a) is float for a in cfg["imunoise"][key]), key
+    assert type(cfg["imunoise"]["corrtime"]) is float
+    # the numbers, in KF-GINS's units, from the sensors' specification
+    imu = sensors.imu
+    density_deg_sqrt_s = imu.gyro_white_deg_s * math.sqrt(1.0 / imu.rate_hz)
+    assert cfg["imunoise"]["arw"][0] == pytest.approx(density_deg_sqrt_s * math.sqrt(3600.0))
+    assert cfg["imunoise"]["vrw"][0] == pytest.approx(imu.accel_white_m_s2 / math.sqrt(imu.rate_hz) * math.sqrt(3600.0))
+    assert cfg["imunoise"]["gbstd"][0] == pytest.approx(imu.gyro_markov_sigma_deg_s * 3600.0)
+    assert cfg["imunoise"]["abstd"][0] == pytest.approx(imu.accel_markov_sigma_m_s2 / 1e-5)   # 1 mGal = 1e-5 m/s^2
+    assert cfg["imunoise"]["corrtime"] == pytest.approx(imu.gyro_markov_time_s / 3600.0)
+    assert cfg["initbgstd"][0] == pytest.approx(math.hypot(imu.gyro_bias_deg_s, imu.gyro_markov_sigma_deg_s) * 3600.0)
+    assert cfg["initbastd"][0] == pytest.approx(math.hypot(imu.accel_bias_m_s2, imu.accel_markov_sigma_m_s2) / 1e-5)
+    assert cfg["imunoise"]["arw"][0] > 0 and cfg["initbgstd"][0] > 0
+    assert "PLACEHOLDER" not in files["config"].read_text()
+    # an override of one entry keeps the others
+    files = write_kfgins(synthetic_dataset(), tmp_path / "o", sensors=sensors, imunoise={"arw": [0.5] * 3})
+    cfg2 = yaml.safe_load(files["config"].read_text())
+    assert cfg2["imunoise"]["arw"] == [0.5] * 3 and cfg2["imunoise"]["vrw"] == cfg["imunoise"]["vrw"]
+
+
+def test_configuration_without_sensors_says_its_noise_is_a_placeholder(tmp_path):
+    files = write_kfgins(synthetic_dataset(), tmp_path)
+    assert "PLACEHOLDER" in files["config"].read_text()

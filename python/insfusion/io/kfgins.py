@@ -407,12 +407,15 @@ def read_kfgins(imu: str | Path | None = None, gnss: str | Path | None = None,
 def write_kfgins(ds: Dataset, folder: str | Path, *, imu_name: str = "IMU.txt",
                  gnss_name: str = "GNSS.txt", truth_name: str = "truth.nav",
                  config_name: str = "kf-gins.yaml", std_ned_m_default=None,
-                 imunoise: dict | None = None) -> dict[str, Path]:
+                 sensors=None, imunoise: dict | None = None) -> dict[str, Path]:
     """Write a Dataset as KF-GINS files plus a configuration that runs them.
 
-    Times are GPS seconds of week of start_time_utc + t_s. imunoise: KF-GINS's `imunoise` table
-    (arw deg/sqrt(h), vrw m/s/sqrt(h), gbstd deg/h, abstd mGal, gsstd, asstd ppm, corrtime h);
-    a placeholder is written when not given (edit it before a serious run)."""
+    Times are GPS seconds of week of start_time_utc + t_s. sensors: the insfusion Config whose
+    [imu] describes the data (for a simulated dataset, the one it was simulated with); from it
+    come KF-GINS's `imunoise` table and the initial bias and scale-factor 1-sigma
+    (`kfgins_imu_noise`). imunoise overrides entries of that table (arw deg/sqrt(h), vrw
+    m/s/sqrt(h), gbstd deg/h, abstd mGal, gsstd, asstd ppm, corrtime h). With neither, the file
+    says that its noise is a placeholder."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     week, sow0 = utc_to_gps(ds.start_time_utc)
@@ -427,11 +430,33 @@ def write_kfgins(ds: Dataset, folder: str | Path, *, imu_name: str = "IMU.txt",
     if ds.truth is not None:
         out["truth"] = write_nav_file(folder / truth_name, ds.truth, ds.start_time_utc)
     if "imu" in out:
-        out["config"] = _write_config(ds, folder / config_name, out, sow0, imunoise)
+        out["config"] = _write_config(ds, folder / config_name, out, sow0, sensors, imunoise)
     return out
 
 
-def _write_config(ds, path, files, sow0, imunoise):
+def kfgins_imu_noise(imu_spec) -> tuple[dict, dict]:
+    """KF-GINS's `imunoise` table and initial IMU-error 1-sigma (initbgstd, initbastd, initsgstd,
+    initsastd) in its units from an insfusion [imu] table (config.ImuSpec): random walks are the
+    white noise densities, sigma_per_sample / sqrt(rate) (deg/sqrt(s), times 60 for deg/sqrt(h));
+    gbstd and abstd the Gauss-Markov drift's stationary 1-sigma; the initial bias 1-sigma adds
+    the constant turn-on bias, as the filter's prior does (initial_state.py). KF-GINS has one
+    correlation time for all its Gauss-Markov errors: the gyro's is taken."""
+    root_rate = math.sqrt(imu_spec.rate_hz)
+    noise = {"arw": [imu_spec.gyro_white_deg_s / root_rate * 60.0] * 3,
+             "vrw": [imu_spec.accel_white_m_s2 / root_rate * 60.0] * 3,
+             "gbstd": [imu_spec.gyro_markov_sigma_deg_s * 3600.0] * 3,
+             "abstd": [imu_spec.accel_markov_sigma_m_s2 * 1e5] * 3,
+             "gsstd": [imu_spec.gyro_scale_ppm] * 3,
+             "asstd": [imu_spec.accel_scale_ppm] * 3,
+             "corrtime": imu_spec.gyro_markov_time_s / 3600.0}
+    initial = {"initbgstd": [math.hypot(imu_spec.gyro_bias_deg_s, imu_spec.gyro_markov_sigma_deg_s) * 3600.0] * 3,
+               "initbastd": [math.hypot(imu_spec.accel_bias_m_s2, imu_spec.accel_markov_sigma_m_s2) * 1e5] * 3,
+               "initsgstd": [imu_spec.gyro_scale_ppm] * 3,
+               "initsastd": [imu_spec.accel_scale_ppm] * 3}
+    return noise, initial
+
+
+def _write_config(ds, path, files, sow0, sensors, imunoise):
     t = ds.imu.t_s
     rate = int(round(1.0 / float(np.median(np.diff(t))))) if t.size > 1 else 100
     init = ds.initial
@@ -441,8 +466,15 @@ def _write_config(ds, path, files, sow0, imunoise):
         init = InitialState(lat_rad=float(tr.lat_rad[k]), lon_rad=float(tr.lon_rad[k]),
                             height_m=float(tr.height_m[k]), vel_ned_m_s=tr.vel_ned_m_s[k],
                             euler_rad=tr.euler_rad[k])
-    noise = {"arw": [0.1] * 3, "vrw": [0.1] * 3, "gbstd": [50.0] * 3, "abstd": [2000.0] * 3,
-             "gsstd": [1000.0] * 3, "asstd": [1000.0] * 3, "corrtime": 1.0}
+    if sensors is not None:
+        noise, initial_std = kfgins_imu_noise(sensors.imu)
+        noise_source = f"# imunoise and the initial IMU-error std: insfusion configuration {sensors.name} [imu]"
+    else:
+        noise = {"arw": [0.1] * 3, "vrw": [0.1] * 3, "gbstd": [50.0] * 3, "abstd": [2000.0] * 3,
+                 "gsstd": [1000.0] * 3, "asstd": [1000.0] * 3, "corrtime": 1.0}
+        initial_std = {}
+        noise_source = ("# imunoise: a PLACEHOLDER (write_kfgins was given no sensors=); put the IMU's own "
+                        "figures here before a serious run")
     if imunoise:
         noise.update(imunoise)
 
@@ -473,8 +505,10 @@ def _write_config(ds, path, files, sow0, imunoise):
                   f"initattstd: {v([srp, srp, sy])}"]
     else:
         lines += ["# no initial state in the dataset: fill initpos, initvel, initatt and their std"]
-    lines += ["imunoise:"] + [f"  {k}: {v(val) if isinstance(val, (list, tuple, np.ndarray)) else repr(float(val))}"
-                               for k, val in noise.items()]
+    lines += [noise_source, "imunoise:"]
+    lines += [f"  {k}: {v(val) if isinstance(val, (list, tuple, np.ndarray)) else repr(float(val))}"
+              for k, val in noise.items()]
+    lines += [f"{k}: {v(val)}" for k, val in initial_std.items()]
     lines.append(f"antlever: {v(ds.lever_arm_b_m)}")
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
