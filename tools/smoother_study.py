@@ -43,7 +43,8 @@ def worst_in_outages(seed: int) -> tuple[list[float], list[float]]:
     for sol in (filtered, smoothed):
         e = nav_errors(sol.trajectory, ds.truth).pos_ned_m
         h = np.hypot(e[:, 0], e[:, 1])
-        out.append([float(h[inside & (which == k)].max()) for k in sorted(set(which[inside]))])
+        whole = [k for k in sorted(set(which[inside])) if k * OUTAGE_EVERY_S + OUTAGE_S <= t[-1]]   # complete outages
+        out.append([float(h[inside & (which == k)].max()) for k in whole])
     return out[0], out[1]
 
 
