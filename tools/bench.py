@@ -1,22 +1,30 @@
 #!/usr/bin/env python3
-"""Benchmark the engines on a 30-minute, 100 Hz run: magnetometer update at every epoch, GNSS
+"""Benchmark insfusion on a 30-minute, 100 Hz run: magnetometer update at every epoch, GNSS
 position and velocity at 1 Hz.
 
     python tools/bench.py [--preset paper] [--runs 5] [--prefix-s 20] [--json FILE]
 
-Prints the C++ batch throughput (epochs per second, median of --runs runs, engine call only,
-inputs prepared once), the NumPy reference's on the first --prefix-s seconds, and the peak
-resident memory of the process, for the preset's filter (paper: the default 21 states; paper15:
-the report's 15). Uses the installed insfusion package.
+Prints, each the median of --runs runs (whole processes: of 3), for the preset's filter (paper:
+the default 21 states; paper15: the report's 15): (a) the C++ batch throughput (engine call only,
+inputs prepared once); (b) Python streaming, one call per sample (push_imu, push_mag, push_gnss),
+on the first --prefix-s seconds; (c) the NumPy reference on the same prefix; (d) `insfusion
+simulate` and `insfusion run` of the 30-minute dataset folder as whole processes; (e) Monte
+Carlo throughput (`run_study`: simulate, filter, evaluate) on all cores; (f) the peak resident
+memory of this process. The machine is described in the output. Uses the installed package.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import platform
 import resource
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -31,6 +39,64 @@ def _time_engine(inputs, engine: str, runs: int) -> list[float]:
         run_engine(inputs, engine)
         times.append(time.perf_counter() - t0)
     return times
+
+
+def _machine() -> str:
+    model = platform.processor() or "cpu"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{model}, {os.cpu_count()} cores, {platform.system()} {platform.machine()}, Python {platform.python_version()}"
+
+
+def _python_streaming_epochs_per_s(config, ds, k: int, runs: int) -> float:
+    """(b): the streaming Navigator fed sample by sample, as a user's loop would."""
+    inputs = prepare(ds, config)
+    init = inputs.init
+    gnss, mag = inputs.gnss, inputs.mag
+    t_imu, gyro, accel = ds.imu.t_s[:k], ds.imu.gyro_rad_s[:k], ds.imu.accel_m_s2[:k]
+    rates = []
+    for _ in range(runs):
+        nav = insfusion.Navigator(config, t0_s=t_imu[0], lat_rad=init.lat_rad, lon_rad=init.lon_rad,
+                                  height_m=init.height_m, euler_rad=ds.truth.euler_rad[0],
+                                  vel_ned_m_s=ds.truth.vel_ned_m_s[0], lever_arm_b_m=ds.lever_arm_b_m,
+                                  mag_calibrated=ds.mag.calibrated)
+        ig = im = 0
+        t0 = time.perf_counter()
+        for i in range(1, k):
+            t = t_imu[i]
+            while ig < len(gnss) and gnss[ig, 0] <= t:
+                g = gnss[ig]
+                nav.push_gnss(g[0], g[1], g[2], g[3], vel_ned_m_s=g[4:7], std_ned_m=g[7:10], std_vel_m_s=g[10])
+                ig += 1
+            while im < len(mag) and mag[im, 0] <= t:
+                nav.push_mag(mag[im, 0], mag[im, 1:4], model_n_T=mag[im, 4:7])
+                im += 1
+            nav.push_imu(t, gyro[i], accel[i])
+        rates.append((k - 1) / (time.perf_counter() - t0))
+    return statistics.median(rates)
+
+
+def _whole_process_s(cmd: list[str], runs: int) -> float:
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def _montecarlo_runs_per_min(config) -> float:
+    """(e): 2 runs per core of 30 min (simulate, filter, GNSS and INS alone, NEES), all cores."""
+    from insfusion.evaluation.montecarlo import run_study
+    jobs = os.cpu_count() or 1
+    t0 = time.perf_counter()
+    run_study(config, ["urban"], 2 * jobs, duration_s=1800.0, jobs=jobs, series=False, progress=False)
+    return 2 * jobs / (time.perf_counter() - t0) * 60.0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -54,6 +120,14 @@ def main(argv: list[str] | None = None) -> int:
     short.gnss = inputs.gnss[inputs.gnss[:, 0] <= inputs.imu[k - 1, 0]]
     short.mag = inputs.mag[inputs.mag[:, 0] <= inputs.imu[k - 1, 0]]
     ref_times = _time_engine(short, "reference", max(1, min(args.runs, 3)))
+    streaming = _python_streaming_epochs_per_s(config, ds, k, max(1, min(args.runs, 3)))
+    with tempfile.TemporaryDirectory() as tmp:
+        cli = [sys.executable, "-m", "insfusion"]
+        folder = str(Path(tmp) / "ds")
+        simulate_s = _whole_process_s(cli + ["simulate", "--preset", args.preset, "--mode", args.mode, "--seed", "1",
+                                             "--duration", "1800", "--out", folder], 3)
+        run_s = _whole_process_s(cli + ["run", folder, "--out", str(Path(tmp) / "out"), "--preset", args.preset], 3)
+    montecarlo = _montecarlo_runs_per_min(config)
 
     result = {
         "preset": args.preset,
@@ -63,16 +137,25 @@ def main(argv: list[str] | None = None) -> int:
         "mag_samples": int(inputs.mag.shape[0]),
         "cpp_batch_epochs_per_s": n / statistics.median(cpp_times),
         "cpp_batch_seconds_median": statistics.median(cpp_times),
+        "python_streaming_epochs_per_s": streaming,
         "numpy_reference_epochs_per_s": k / statistics.median(ref_times),
         "numpy_reference_epochs": k,
+        "cli_simulate_30min_s": simulate_s,
+        "cli_run_30min_s": run_s,
+        "montecarlo_runs_per_min": montecarlo,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "runs": args.runs,
+        "machine": _machine(),
     }
+    print(f"machine: {result['machine']}")
     print(f"preset {args.preset}: {result['states']} error states")
-    print(f"C++ batch:       {result['cpp_batch_epochs_per_s']:12,.0f} epochs/s "
+    print(f"(a) C++ batch:                {result['cpp_batch_epochs_per_s']:12,.0f} epochs/s "
           f"({n} epochs in {result['cpp_batch_seconds_median']:.3f} s, median of {args.runs})")
-    print(f"NumPy reference: {result['numpy_reference_epochs_per_s']:12,.0f} epochs/s ({k} epochs)")
-    print(f"peak RSS:        {result['peak_rss_mb']:12.1f} MB")
+    print(f"(b) Python streaming:         {streaming:12,.0f} epochs/s (one call per sample, {k} epochs)")
+    print(f"(c) NumPy reference:          {result['numpy_reference_epochs_per_s']:12,.0f} epochs/s ({k} epochs)")
+    print(f"(d) insfusion simulate 30 min: {simulate_s:11.2f} s, insfusion run: {run_s:.2f} s (whole processes)")
+    print(f"(e) Monte Carlo:              {montecarlo:12.1f} runs of 30 min per minute on {os.cpu_count()} cores")
+    print(f"(f) peak RSS:                 {result['peak_rss_mb']:12.1f} MB")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as out:
             json.dump(result, out, indent=2)
