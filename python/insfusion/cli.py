@@ -17,11 +17,25 @@ def _config_from_args(args) -> Config:
     return Config.preset(args.preset)
 
 
-def _add_config_options(p: argparse.ArgumentParser, default_preset: str = "paper") -> None:
+def _add_config_options(p: argparse.ArgumentParser, default_preset: str | None = "paper",
+                        preset_help: str = "") -> None:
     group = p.add_mutually_exclusive_group()
     group.add_argument("--preset", default=default_preset,
-                       help=f"named configuration preset (default: {default_preset})")
+                       help=preset_help or f"named configuration preset (default: {default_preset})")
     group.add_argument("--config", metavar="FILE.toml", help="configuration file")
+
+
+def _run_config(args, ds) -> tuple[Config, str]:
+    """A run's configuration: --config or --preset when given; otherwise preset paper with the
+    sensor settings the log itself carries (a KF-GINS YAML's imunoise); and where it came from."""
+    if args.config or args.preset:
+        return _config_from_args(args), ""
+    base = Config.preset("paper")
+    if ds.sensor_settings is None:
+        return base, ""
+    config = Config.from_dict(ds.sensor_settings, source=f"paper+{ds.source}", base=base)
+    return config, (f"configuration: preset paper with the log's own sensor settings ({ds.sensor_settings_source}); "
+                    "--preset or --config overrides them")
 
 
 def cmd_simulate(args) -> int:
@@ -38,14 +52,14 @@ def cmd_simulate(args) -> int:
 def cmd_run(args) -> int:
     from .engine import run
     from .io import describe, load
-    config = _config_from_args(args)
-    if args.noise_from_data:
-        import dataclasses
-        config = config.replace(imu=dataclasses.replace(config.imu, white_noise_from_data=True))
     options = {}
     if args.mounting_rpy_deg is not None:
         options["mounting_rpy_deg"] = tuple(args.mounting_rpy_deg)
     ds = load(args.input, **options)
+    config, config_note = _run_config(args, ds)
+    if args.noise_from_data:
+        import dataclasses
+        config = config.replace(imu=dataclasses.replace(config.imu, white_noise_from_data=True))
     if args.mag_calibration:
         from .magcal import apply_calibration, read_calibration
         ds = apply_calibration(ds, read_calibration(args.mag_calibration))
@@ -61,7 +75,7 @@ def cmd_run(args) -> int:
         path = f"{path} and {smoothed.write_table(Path(args.out) / 'smoothed.csv')}"
     # summary.txt: what was read (rates, gaps, conversions and drops: the reader's notes), then
     # how the run started and what the filter used and rejected
-    run_lines = solution.notes[len(ds.notes):]
+    run_lines = ([config_note] if config_note else []) + solution.notes[len(ds.notes):]
     summary = [describe(ds), "", f"run (engine {args.engine}, configuration {config.name}):"]
     summary += [f"  - {line}" for line in run_lines]
     (Path(args.out) / "summary.txt").write_text("\n".join(summary) + "\n", encoding="utf-8")
@@ -111,7 +125,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="run the navigator on a dataset folder or a supported log")
     p.add_argument("input", metavar="INPUT")
     p.add_argument("--out", required=True, metavar="DIR")
-    _add_config_options(p)
+    _add_config_options(p, None, "named configuration preset (default: paper, with the sensor settings the log "
+                                 "carries: a KF-GINS configuration's imunoise)")
     p.add_argument("--engine", choices=["cpp", "reference"], default="cpp",
                    help="cpp (default) or the NumPy reference (slow; same outputs)")
     p.add_argument("--mounting-rpy-deg", type=float, nargs=3, metavar=("ROLL", "PITCH", "YAW"),

@@ -122,6 +122,10 @@ class Dataset:
     orientation: AttitudeSeries | None = None   # an attitude the log carries (see AttitudeSeries)
     C_b_imu: np.ndarray | None = None           # IMU-to-body rotation the reader applied (None: none)
     start_time_assumed: bool = False            # True when the log gave no UTC time (see notes)
+    # sensor settings the log itself carries, as configuration tables ({"imu": {...}}), and where
+    # each came from: the configuration of a run given no preset or --config (cli.py)
+    sensor_settings: dict | None = None
+    sensor_settings_source: str = ""
 
 
 # --- columns on disk (DESIGN.md §5) ---------------------------------------------------------

@@ -262,3 +262,40 @@ def test_written_configuration_carries_every_key_kfgins_reads_as_plain_numbers(t
 def test_configuration_without_sensors_says_its_noise_is_a_placeholder(tmp_path):
     files = write_kfgins(synthetic_dataset(), tmp_path)
     assert "PLACEHOLDER" in files["config"].read_text()
+
+
+def test_imunoise_read_back_is_the_sensors_specification(tmp_path):
+    from insfusion import Config
+    sensors = Config.preset("paper")
+    files = write_kfgins(synthetic_dataset(), tmp_path, sensors=sensors)
+    back = read_kfgins(config=files["config"])
+    imu, spec = back.sensor_settings["imu"], sensors.imu
+    assert imu["rate_hz"] == 200.0                      # the data's rate, as the file says
+    # the same noise densities (sigma per sample / sqrt(rate)) at the file's rate
+    assert imu["gyro_white_deg_s"] / math.sqrt(imu["rate_hz"]) == pytest.approx(
+        spec.gyro_white_deg_s / math.sqrt(spec.rate_hz))
+    assert imu["accel_white_m_s2"] / math.sqrt(imu["rate_hz"]) == pytest.approx(
+        spec.accel_white_m_s2 / math.sqrt(spec.rate_hz))
+    for key in ("gyro_markov_sigma_deg_s", "accel_markov_sigma_m_s2", "gyro_markov_time_s", "gyro_bias_deg_s",
+                "accel_bias_m_s2", "gyro_scale_ppm", "accel_scale_ppm"):
+        assert imu[key] == pytest.approx(getattr(spec, key), rel=1e-9, abs=1e-15), key
+    assert "imunoise" in back.sensor_settings_source
+
+
+def test_run_takes_the_logs_imunoise_unless_a_preset_is_given(tmp_path):
+    from insfusion import Config
+    from insfusion.cli import main
+    files = write_kfgins(synthetic_dataset(n=2000), tmp_path / "kf", sensors=Config.preset("tactical"))
+    assert main(["run", str(files["config"]), "--out", str(tmp_path / "own")]) == 0
+    own = (tmp_path / "own" / "summary.txt").read_text()
+    assert "the log's own sensor settings" in own and "imunoise" in own
+    assert main(["run", str(files["config"]), "--out", str(tmp_path / "preset"), "--preset", "paper"]) == 0
+    assert "the log's own sensor settings" not in (tmp_path / "preset" / "summary.txt").read_text()
+
+
+def test_bad_imunoise_names_the_file_and_the_key(tmp_path):
+    files = write_kfgins(synthetic_dataset(), tmp_path)
+    text = files["config"].read_text().replace("  corrtime: 1.0", "  corrtime: -2")
+    files["config"].write_text(text)
+    with pytest.raises(DatasetError, match=r"kf-gins.yaml: imunoise: corrtime: expected a positive number"):
+        read_kfgins(config=files["config"])

@@ -307,6 +307,7 @@ def read_kfgins(imu: str | Path | None = None, gnss: str | Path | None = None,
     notes: list[str] = []
     initial = None
     window = None
+    settings, settings_source = None, ""
     if config is not None:
         cfg_path = Path(config)
         cfg = _yaml(cfg_path)
@@ -333,6 +334,7 @@ def read_kfgins(imu: str | Path | None = None, gnss: str | Path | None = None,
                 std_yaw_rad=None if as_ is None else math.radians(float(as_[2])))
             notes.append(f"kf-gins: initial state from {cfg_path.name} (initpos/initvel/initatt; "
                          f"per-axis std reduced to their maximum)")
+        settings, settings_source = imu_settings_from_kfgins(cfg_path, cfg)
     if imu is None and gnss is None and truth is None:
         raise DatasetError("kf-gins: nothing to read: give imu=, gnss=, truth= or config=")
     sow_imu = gyro = accel = None
@@ -401,7 +403,7 @@ def read_kfgins(imu: str | Path | None = None, gnss: str | Path | None = None,
     src = str(config if config is not None else imu if imu is not None else gnss if gnss is not None else truth)
     return Dataset(imu=imu_data, start_time_utc=start, gnss=gnss_data, truth=traj,
                    lever_arm_b_m=lever, initial=initial, source=src, notes=notes,
-                   start_time_assumed=assumed)
+                   start_time_assumed=assumed, sensor_settings=settings, sensor_settings_source=settings_source)
 
 
 def write_kfgins(ds: Dataset, folder: str | Path, *, imu_name: str = "IMU.txt",
@@ -432,6 +434,52 @@ def write_kfgins(ds: Dataset, folder: str | Path, *, imu_name: str = "IMU.txt",
     if "imu" in out:
         out["config"] = _write_config(ds, folder / config_name, out, sow0, sensors, imunoise)
     return out
+
+
+def imu_settings_from_kfgins(path: Path, cfg: dict) -> tuple[dict | None, str]:
+    """The [imu] table of an insfusion configuration from a KF-GINS YAML's `imunoise` and initial
+    IMU-error std: the inverse of kfgins_imu_noise (white noise per sample at imudatarate from
+    the random walks; the constant bias 1-sigma from the part of initbgstd/initbastd above the
+    Gauss-Markov 1-sigma, none when they are absent, KF-GINS's own default). KF-GINS gives each
+    axis its own figure; an insfusion [imu] has one per sensor, the largest axis is taken.
+    Returns (None, "") without an imunoise table."""
+    noise = cfg.get("imunoise")
+    if noise is None:
+        return None, ""
+    if not isinstance(noise, dict):
+        raise DatasetError(f"{path}: imunoise: expected a table of arw, vrw, gbstd, abstd, gsstd, asstd, corrtime")
+    rate = cfg.get("imudatarate")
+    if not isinstance(rate, (int, float)) or not rate > 0:
+        raise DatasetError(f"{path}: imudatarate: expected a positive number (Hz), got {rate!r}")
+
+    def largest(table, key):
+        v = _cfg_vec(path, table, key)
+        if v is None:
+            raise DatasetError(f"{path}: imunoise: {key}: missing (expected a list of 3 numbers)")
+        if np.any(v < 0):
+            raise DatasetError(f"{path}: imunoise: {key}: expected values >= 0, got {list(v)}")
+        return float(np.max(v))
+
+    corr = noise.get("corrtime")
+    if not isinstance(corr, (int, float)) or not corr > 0:
+        raise DatasetError(f"{path}: imunoise: corrtime: expected a positive number (hours), got {corr!r}")
+    gb_deg_h, ab_mgal = largest(noise, "gbstd"), largest(noise, "abstd")
+    init_bg = _cfg_vec(path, cfg, "initbgstd")
+    init_ba = _cfg_vec(path, cfg, "initbastd")
+    constant_bg = 0.0 if init_bg is None else math.sqrt(max(float(np.max(init_bg)) ** 2 - gb_deg_h ** 2, 0.0))
+    constant_ba = 0.0 if init_ba is None else math.sqrt(max(float(np.max(init_ba)) ** 2 - ab_mgal ** 2, 0.0))
+    root_rate = math.sqrt(float(rate))
+    imu = {"rate_hz": float(rate),
+           "gyro_white_deg_s": largest(noise, "arw") / 60.0 * root_rate,
+           "accel_white_m_s2": largest(noise, "vrw") / 60.0 * root_rate,
+           "gyro_markov_sigma_deg_s": gb_deg_h / 3600.0, "accel_markov_sigma_m_s2": ab_mgal * 1e-5,
+           "gyro_markov_time_s": float(corr) * 3600.0, "accel_markov_time_s": float(corr) * 3600.0,
+           "gyro_bias_deg_s": constant_bg / 3600.0, "accel_bias_m_s2": constant_ba * 1e-5,
+           "gyro_scale_ppm": largest(noise, "gsstd"), "accel_scale_ppm": largest(noise, "asstd")}
+    return {"imu": imu}, (f"{path.name}: [imu] from imunoise (arw, vrw, gbstd, abstd, gsstd, asstd, corrtime) at "
+                          f"imudatarate {float(rate):g} Hz" + (", initbgstd/initbastd" if init_bg is not None or
+                                                                init_ba is not None else "")
+                          + "; the largest axis of each")
 
 
 def kfgins_imu_noise(imu_spec) -> tuple[dict, dict]:
