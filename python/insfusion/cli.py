@@ -107,11 +107,15 @@ def cmd_magcal(args) -> int:
     return 0
 
 
+DEBUG_HELP = "on an error, show the Python traceback instead of the one-line message"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="insfusion", description=__doc__)
     parser.add_argument("--cmake-dir", action="store_true",
                         help="print the folder of the installed C++ CMake package (pass it as insfusion_DIR "
                              "to find_package(insfusion)) and exit")
+    parser.add_argument("--debug", action="store_true", help=DEBUG_HELP)
     sub = parser.add_subparsers(dest="command")
 
     p = sub.add_parser("simulate", help="write a simulated dataset folder")
@@ -194,6 +198,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--skip", type=float, default=0.0, metavar="SECONDS")
     p.set_defaults(func=cmd_plot)
 
+    for command in sub.choices.values():   # also after the command: insfusion run ... --debug
+        command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=DEBUG_HELP)
     return parser
 
 
@@ -213,8 +219,16 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except (ConfigError, DatasetError, ValueError, OSError, RuntimeError) as exc:
+        if args.debug:
+            raise
         print(f"insfusion {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except Exception as exc:   # a bug of ours: one line, and how to see where it is
+        if args.debug:
+            raise
+        print(f"insfusion {args.command}: unexpected error ({type(exc).__name__}: {exc}); this is a bug in insfusion: "
+              "run the same command with --debug for the traceback and report it", file=sys.stderr)
+        return 3
 
 
 if __name__ == "__main__":

@@ -81,3 +81,22 @@ def test_run_noise_from_data_says_which_noise_it_used(tmp_path):
                  "--noise-from-data"]) == 0
     summary = (tmp_path / "data" / "summary.txt").read_text()
     assert "IMU white noise used" in summary and "WARNING" not in summary
+
+
+def test_an_unexpected_error_is_one_line_and_debug_shows_the_traceback(tmp_path, capsys, monkeypatch):
+    import pytest
+    import insfusion.engine
+
+    def broken(*args, **kwargs):
+        raise KeyError("no such thing")
+    assert main(["simulate", "--mode", "urban", "--seed", "4", "--duration", "5", "--out", str(tmp_path / "ds")]) == 0
+    monkeypatch.setattr(insfusion.engine, "run", broken)
+    assert main(["run", str(tmp_path / "ds"), "--out", str(tmp_path / "sol")]) == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unexpected error (KeyError" in err[0] and "--debug" in err[0]
+    with pytest.raises(KeyError):
+        main(["run", str(tmp_path / "ds"), "--out", str(tmp_path / "sol"), "--debug"])
+    with pytest.raises(KeyError):
+        main(["--debug", "run", str(tmp_path / "ds"), "--out", str(tmp_path / "sol")])
+    # errors of ours stay one line too, and --debug shows where they came from
+    assert main(["run", str(tmp_path / "nothing"), "--out", str(tmp_path / "sol")]) == 2
