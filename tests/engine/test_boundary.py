@@ -203,3 +203,27 @@ def test_white_noise_may_be_given_as_a_density():
         Config.from_dict({"imu": {"gyro_arw_deg_rt_h": 0.6, "gyro_white_deg_s": 0.1}})
     with pytest.raises(ConfigError, match=r"\[imu\] accel_vrw_m_s_rt_h: expected a number >= 0"):
         Config.from_dict({"imu": {"accel_vrw_m_s_rt_h": -1}})
+
+
+@pytest.mark.parametrize("what, change, message", [
+    # a platform turning at 1 rad/s, its rates given in deg/s (slow turns in deg/s pass as data)
+    ("gyro in deg/s", lambda ds: setattr(ds.imu, "gyro_rad_s", np.degrees(ds.imu.gyro_rad_s + [0.0, 0.0, 1.0])),
+     r"imu.gyro_rad_s: .*above any gyro's range .*deg/s given"),
+    ("accel in g", lambda ds: setattr(ds.imu, "accel_m_s2", ds.imu.accel_m_s2 / 9.80665),
+     r"imu.accel_m_s2: the specific force is about 1 throughout.*g given"),
+    ("field in uT", lambda ds: setattr(ds.mag, "field_b_T", ds.mag.field_b_T * 1e6),
+     r"mag.field_b_T: median field strength .*expected tesla.*uT given"),
+    ("field in gauss", lambda ds: setattr(ds.mag, "field_b_T", ds.mag.field_b_T * 1e4),
+     r"mag.field_b_T: .*gauss given"),
+    ("field in nT", lambda ds: setattr(ds.mag, "field_b_T", ds.mag.field_b_T * 1e9),
+     r"mag.field_b_T: .*nT given"),
+    ("latitude in degrees", lambda ds: setattr(ds.gnss, "lat_rad", np.degrees(ds.gnss.lat_rad)),
+     r"gnss.lat_rad: .*beyond \+-1.5708: expected radians; degrees given"),
+])
+def test_a_wrong_unit_is_told_by_its_magnitude(what, change, message):
+    from insfusion.dataset_checks import check_dataset
+    ds = insfusion.simulate(Config.preset("paper"), mode="urban", seed=2, duration_s=20.0)
+    check_dataset(ds)   # the right units pass
+    change(ds)
+    with pytest.raises(DatasetError, match=message):
+        insfusion.run(ds)
