@@ -201,16 +201,16 @@ def aggregate(results: list[dict], modes: list[str], runs: int) -> dict:
                       "nees": summarize_nees([r["compare"][name]["nees"] for r in results]),
                       "nis": average_nis([r["compare"][name]["nis"] for r in results])}
                for name in (results[0].get("compare", {}) if results else {})}
-    smoothed = {}
+    smoothed, smoothed_stats = {}, {}
     if results and "smoothed" in results[0]:
         rows = _rows([r["smoothed"]["metrics"] for r in results])
         smoothed = {"smoothed": rows["rms"], "nees_smoothed": summarize_nees([r["smoothed"]["nees"] for r in results])}
-        integ["stats_smoothed"] = rows["stats"]
+        smoothed_stats = {"smoothed": rows["stats"]}
     return {"paper": dict(PAPER_TABLE1), "insfusion": integ["rms"], **smoothed,
             "gnss_only": gnss["rms"], "ins_only": ins["rms"],
             "compare": compare,
             "nees": summarize_nees([r["nees"] for r in results]), "nis": average_nis([r["nis"] for r in results]),
             "runs": runs, "modes": list(modes), "per_mode": per_mode,
             "statistics": {"insfusion": integ["stats"], "gnss_only": gnss["stats"], "ins_only": ins["stats"],
-                           **({"smoothed": integ["stats_smoothed"]} if smoothed else {})},
+                           **smoothed_stats},
             "ins_only_horizontal_error_at_s": growth, "seeds": [r["seed"] for r in results]}
