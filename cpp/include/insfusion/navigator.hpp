@@ -329,7 +329,7 @@ void Navigator<L>::propagate(const Vec3& dtheta_raw_b, const Vec3& dvel_raw_b, d
     cur.dtheta_b = cur.dtheta_b.cwiseQuotient(Vec3::Ones() + est_.gyro_scale);
     cur.dvel_b = cur.dvel_b.cwiseQuotient(Vec3::Ones() + est_.accel_scale);
   }
-  if (tape_) tape_->open(t_s_, nav_, est_, P_);
+  if (tape_) tape_->open(nav_, est_, P_);
   mechanize(nav_, cur, prev_, dt);
   omega_ib_b_ = cur.dtheta_b / dt;
   const Vec3 f_b = cur.dvel_b / dt;

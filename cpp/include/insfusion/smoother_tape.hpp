@@ -24,7 +24,6 @@ struct RowRange {
 
 template <class L>
 struct SmootherRecord {
-  double t_s = 0.0;  // node j's time
   NavState nav;
   SensorEstimates est;
   typename L::Mat P_plus;
@@ -40,10 +39,9 @@ class SmootherTape {
   using Record = SmootherRecord<L>;
 
   /// Node j, before the propagation that leaves it.
-  void open(double t_s, const NavState& nav, const SensorEstimates& est, const typename L::Mat& P_plus) {
+  void open(const NavState& nav, const SensorEstimates& est, const typename L::Mat& P_plus) {
     if (size_ == records_.size()) records_.emplace_back();
     Record& r = records_[size_++];
-    r.t_s = t_s;
     r.nav = nav;
     r.est = est;
     r.P_plus = P_plus;
