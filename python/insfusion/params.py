@@ -20,6 +20,7 @@ INNOVATION_COLUMNS = ("t_s", "kind", "status", "z0", "z1", "z2", "s0", "s1", "s2
 KIND_GNSS_POSITION, KIND_GNSS_VELOCITY, KIND_MAG, KIND_MAG_HEADING, KIND_MAG_MAGNITUDE = 0, 1, 2, 3, 4
 STATUS_USED, STATUS_GATED, STATUS_STALE = 1, 0, -1
 STATUS_GATED_MAGNITUDE, STATUS_GATED_DIP = 2, 3     # magnetometer checks (docs/algorithm.md §5a)
+STATUS_RESET = 4                                    # GNSS block reset after a run of rejections (§8a)
 
 # Magnetometer fusion modes (docs/algorithm.md §5a)
 MAG_FUSION_VECTOR, MAG_FUSION_HEADING, MAG_FUSION_AUTO = 0, 1, 2
@@ -43,6 +44,7 @@ class FilterParams:
     gnss_pos_nis_gate: float = 0.0         # chi-square threshold, 0 = off
     gnss_vel_nis_gate: float = 0.0         # chi-square threshold, 0 = off
     mag_nis_gate: float = 0.0              # chi-square threshold, 0 = off
+    gnss_reset_after_s: float = 0.0        # reset to the fix after this long of rejections, 0 = never (§8a)
     lever_arm_b_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
     second_order_phi: bool = False
     time_tolerance_s: float = 1e-6
