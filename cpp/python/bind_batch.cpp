@@ -80,6 +80,7 @@ py::dict run_batch_py(const py::object& params_obj, const py::object& init_obj, 
   }
   result["layout"] = layout_to_py(params.layout);
   result["innovations"] = innov[py::slice(0, static_cast<py::ssize_t>(out.n_innovations), 1)];
+  result["covariance_repairs"] = out.covariance_repairs;
   return result;
 }
 
@@ -105,7 +106,7 @@ void bind_batch(py::module_& m) {
         py::arg("checkpoint_rows") = static_cast<long long>(kDefaultCheckpointRows),
         "Run the navigator over whole arrays (docs/algorithm.md §8-9); imu_increment_var (N,2) optional. "
         "Returns a dict: nav (N,10), std (N,n), cov_blocks (N,3,3,3), bias (N,6), extra (N,n-15: the "
-        "optional blocks' estimates in layout order), innovations (R,10), layout (block offsets). "
+        "optional blocks' estimates in layout order), innovations (R,10), layout (block offsets), covariance_repairs (§8b). "
         "smooth=True adds 'smoothed': the same five row arrays from the fixed-interval smoother (§10), "
         "which keeps a checkpoint every checkpoint_rows rows, and 'heading_hold_released' (bool: the smoother "
         "ran on a pass of its own with the heading gain not held off roll and pitch).");

@@ -135,6 +135,9 @@ void bind_navigator(py::module_& m) {
         return n.visit([](const auto& nav) { return Eigen::MatrixXd(nav.covariance()); });
       })
       .def_property_readonly("layout", [](const StreamingNavigator& n) { return layout_to_py(n.layout); })
+      .def_property_readonly("covariance_repairs", [](const StreamingNavigator& n) {
+        return n.visit([](const auto& nav) { return nav.covariance_repairs(); });
+      })
       .def_property_readonly("queued", [](const StreamingNavigator& n) { return n.visit([](const auto& nav) { return nav.queued(); }); })
       .def("last_innovations", &records_to_py, "Records (R,10) left by the last push call.");
 }

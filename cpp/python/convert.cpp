@@ -66,6 +66,7 @@ FilterParams params_from_py(const py::handle& obj) {
   p.layout.scale_factors = get_bool(obj, "scale_factor_states");
   p.gnss_pos_nis_gate = get_number(obj, "gnss_pos_nis_gate");
   p.gnss_vel_nis_gate = get_number(obj, "gnss_vel_nis_gate");
+  p.gnss_reset_after_s = get_number(obj, "gnss_reset_after_s");
   p.lever_arm_b_m = get_vec3(obj, "lever_arm_b_m");
   p.second_order_phi = get_bool(obj, "second_order_phi");
   p.time_tolerance_s = get_number(obj, "time_tolerance_s");
@@ -80,7 +81,9 @@ FilterParams params_from_py(const py::handle& obj) {
   const std::pair<const char*, double> non_negative[] = {
       {"gyro_scale_sigma", p.noise.gyro_scale_sigma}, {"accel_scale_sigma", p.noise.accel_scale_sigma},
       {"mag_bias_sigma_T", p.mag.errors.bias_sigma_T}, {"mag_dip_gate_rad", p.mag.dip_gate_rad},
-      {"mag_heading_nis_gate", p.mag.heading_nis_gate}, {"mag_learned_fraction", p.mag.learned_fraction}};
+      {"mag_heading_nis_gate", p.mag.heading_nis_gate}, {"mag_learned_fraction", p.mag.learned_fraction},
+      {"gnss_pos_nis_gate", p.gnss_pos_nis_gate},     {"gnss_vel_nis_gate", p.gnss_vel_nis_gate},
+      {"gnss_reset_after_s", p.gnss_reset_after_s}};
   for (const auto& [name, value] : non_negative)
     if (!(value >= 0.0) || !std::isfinite(value))
       throw py::value_error(std::string("field '") + name + "': expected a number >= 0");

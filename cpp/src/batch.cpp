@@ -68,6 +68,7 @@ void run_batch_in(const FilterParams& params, InitialState init, const BatchInpu
   out.n_innovations = 0;
   batch_rows::Cursor cursor;
   batch_rows::advance_rows<L>(nav, cursor, in.n_imu, params, in, &out, nullptr);
+  out.covariance_repairs = static_cast<std::size_t>(nav.covariance_repairs());
 }
 
 }  // namespace

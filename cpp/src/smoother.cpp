@@ -73,6 +73,7 @@ SmootherSummary run_smoothed_in(const FilterParams& params, InitialState init, c
   Navigator<L> nav(params, init);
   filtered.n_innovations = 0;
   std::vector<Checkpoint<L>> checkpoints = forward_with_checkpoints(nav, params, in, &filtered, checkpoint_rows);
+  filtered.covariance_repairs = static_cast<std::size_t>(nav.covariance_repairs());
   SmootherSummary summary;
   if (held_heading_updates(params, filtered)) {
     // An RTS pass needs the filter's own (optimal) gains: a forward pass of its own without the hold.
@@ -104,7 +105,10 @@ SmootherSummary run_smoothed_in(const FilterParams& params, InitialState init, c
     for (std::size_t i = tape.size(); i-- > 0;) {
       const SmootherRecord<L>& r = tape[i];
       write_smoothed_rows(next, r.rows_of_next, in, smoothed);
-      next.error = rts_backward_step<L::kSize>(r.P_plus, r.Phi, r.P_minus_next, r.dx_next, next.error);
+      if (r.reset_next)  // the pass restarts before a GNSS reset, as at a last node (§10)
+        next.error = SmoothedError<L::kSize>{L::Vec::Zero(), r.P_plus};
+      else
+        next.error = rts_backward_step<L::kSize>(r.P_plus, r.Phi, r.P_minus_next, r.dx_next, next.error);
       next.nav = r.nav;
       next.est = r.est;
     }

@@ -447,3 +447,61 @@ TEST_CASE("the batch driver passes each row's increment variance and checks it")
   CHECK_THROWS_WITH_AS(validate_batch_inputs(in), doctest::Contains("imu_increment_var: row 2, column 1"),
                        std::invalid_argument);
 }
+
+TEST_CASE("a real 50 m GNSS jump: rejected by the gate, then the position resets to the fix (§8a)") {
+  const Mat3 C_nb = Mat3::Identity();
+  FilterParams params = paper_like_params();
+  params.gnss_pos_nis_gate = 30.0;
+  params.gnss_vel_nis_gate = 30.0;
+  params.gnss_reset_after_s = 5.0;
+  Navigator<L15> nav(params, stationary_start(C_nb));
+  const double dt = 0.01;
+  const Vec3 dtheta = C_nb.transpose() * omega_ie_n(kLat) * dt;
+  const Vec3 dvel = -C_nb.transpose() * gravity_n(kLat, kHeight) * dt;
+  std::vector<UpdateStatus> pos_status;  // one per second from the jump at t = 60 s
+  for (int k = 1; k < 8000; ++k) {
+    const double t = k * dt;
+    nav.push_imu(t, dtheta, dvel);
+    if (k % 100 != 0) continue;
+    nav.push_gnss(fix_at(t, t >= 60.0 ? 50.0 : 0.0));
+    REQUIRE(nav.num_records() == 2);
+    CHECK(nav.record(1).status == UpdateStatus::kUsed);  // the velocity never jumped
+    if (t >= 60.0) pos_status.push_back(nav.record(0).status);
+    if (nav.record(0).status == UpdateStatus::kReset) {
+      // The antenna is on the fix; P forgets the position block and keeps the fix's own R.
+      CHECK(std::abs((nav.nav().lat_rad - kLat) * (meridian_radius_m(kLat) + kHeight) - 50.0) < 1e-6);
+      CHECK(nav.covariance().block<3, 3>(kPos, kPos).isApprox(Mat3::Identity() * 0.25, 1e-12));
+      CHECK(nav.covariance().block<3, 12>(kPos, 3).norm() == 0.0);
+      CHECK(nav.covariance().block<12, 3>(3, kPos).norm() == 0.0);
+    }
+  }
+  REQUIRE(pos_status.size() == 20);
+  for (int i = 0; i < 5; ++i) CHECK(pos_status[i] == UpdateStatus::kGated);  // t = 60 .. 64 s
+  CHECK(pos_status[5] == UpdateStatus::kReset);                               // t = 65 s: 5 s of rejections
+  for (size_t i = 6; i < pos_status.size(); ++i) CHECK(pos_status[i] == UpdateStatus::kUsed);
+}
+
+TEST_CASE("isolated GNSS outliers never reset, however long the rejections add up to (§8a)") {
+  const Mat3 C_nb = Mat3::Identity();
+  FilterParams params = paper_like_params();
+  params.gnss_pos_nis_gate = 30.0;
+  params.gnss_reset_after_s = 2.0;
+  Navigator<L15> nav(params, stationary_start(C_nb));
+  const double dt = 0.01;
+  const Vec3 dtheta = C_nb.transpose() * omega_ie_n(kLat) * dt;
+  const Vec3 dvel = -C_nb.transpose() * gravity_n(kLat, kHeight) * dt;
+  int gated = 0, reset = 0;
+  for (int k = 1; k <= 12000; ++k) {
+    const double t = k * dt;
+    nav.push_imu(t, dtheta, dvel);
+    if (k % 100 != 0) continue;
+    const int second = k / 100;
+    const bool outlier = second > 30 && second % 2 == 0;  // every other fix 40 m off
+    nav.push_gnss(fix_at(t, outlier ? 40.0 : 0.0));
+    gated += nav.record(0).status == UpdateStatus::kGated;
+    reset += nav.record(0).status == UpdateStatus::kReset;
+  }
+  CHECK(gated == 45);
+  CHECK(reset == 0);
+  CHECK(std::abs(nav.nav().lat_rad - kLat) * 6.4e6 < 0.1);
+}

@@ -38,6 +38,7 @@ struct BatchOutputs {
   std::size_t n_innovations = 0;  // rows written
   double* extra = nullptr;        // (N, n - 15) estimates of the optional blocks in layout order; may be
                                   // nullptr when n = 15
+  std::size_t covariance_repairs = 0;  // the filter's repairs of an indefinite P (§8b)
 };
 
 inline std::size_t innovation_capacity(const BatchInputs& in) { return 2 * in.n_gnss + 2 * in.n_mag; }

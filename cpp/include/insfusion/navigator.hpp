@@ -11,6 +11,7 @@
 
 #include <Eigen/Eigenvalues>
 
+#include "insfusion/covariance_health.hpp"
 #include "insfusion/error_model.hpp"
 #include "insfusion/feedback.hpp"
 #include "insfusion/kalman.hpp"
@@ -28,6 +29,7 @@ struct FilterParams {
   LayoutFlags layout;
   double gnss_pos_nis_gate = 0.0;   // chi-square threshold, 0 = off
   double gnss_vel_nis_gate = 0.0;
+  double gnss_reset_after_s = 0.0;  // reset a GNSS block to the fix after this long of rejections, 0 = never (§8a)
   Vec3 lever_arm_b_m = Vec3::Zero();
   bool second_order_phi = false;
   double time_tolerance_s = 1e-6;
@@ -46,7 +48,9 @@ struct InitialState {
 enum class MeasurementKind : int {
   kGnssPosition = 0, kGnssVelocity = 1, kMagnetometer = 2, kMagHeading = 3, kMagMagnitude = 4
 };
-enum class UpdateStatus : int { kUsed = 1, kGated = 0, kStale = -1, kGatedMagnitude = 2, kGatedDip = 3 };
+enum class UpdateStatus : int {
+  kUsed = 1, kGated = 0, kStale = -1, kGatedMagnitude = 2, kGatedDip = 3, kReset = 4
+};
 
 /// What one measurement block did (a heading block fills row 0 of z and s_diag, NaN elsewhere).
 struct InnovationRecord {
@@ -93,6 +97,8 @@ class Navigator {
   /// The records left by the last push call.
   int num_records() const { return num_records_; }
   const InnovationRecord& record(int i) const { return records_.at(i); }
+  /// How often the covariance was found indefinite and repaired (§8b).
+  int covariance_repairs() const { return covariance_repairs_; }
   /// Record what the smoother needs into tape from now on (§10); nullptr stops. Not owned.
   void set_tape(SmootherTape<L>* tape) { tape_ = tape; }
 
@@ -146,6 +152,12 @@ class Navigator {
     if (status == UpdateStatus::kUsed) update(m, gain_mask);
   }
 
+  /// A GNSS block whose states start at index b (§8a): used within its gate; beyond it rejected,
+  /// or, once its rejections have lasted gnss_reset_after_s, its states reset to the fix.
+  /// rejected_since_s: the start of the block's run of rejections (NaN: none).
+  void apply_gnss_block(double t_s, MeasurementKind kind, int b, const MeasurementBlock<3, L::kSize>& m,
+                        double nis_gate, double& rejected_since_s);
+
   /// Whether the hard iron's 1-sigma in the horizontal plane is down to mag.learned_fraction of the
   /// horizontal field (always, without the block): until then the 3-axis model is too far from
   /// linear in the heading for the attitude to learn from it (§5a).
@@ -169,6 +181,10 @@ class Navigator {
     feedback(x);
   }
 
+  /// §8b: throws when the state or P is not finite (nothing non-finite leaves the navigator);
+  /// with repair, an indefinite P is repaired and counted.
+  void check_health(bool repair);
+
   /// Closed loop: correct the navigation state and every estimate, reset x (§7).
   void feedback(const StateVec& x);
 
@@ -186,6 +202,9 @@ class Navigator {
   ImuIncrement prev_;
   Vec3 omega_ib_b_ = Vec3::Zero();
   MagFusionState mag_state_;
+  double pos_rejected_since_s_ = NAN;
+  double vel_rejected_since_s_ = NAN;
+  int covariance_repairs_ = 0;
   std::array<Pending, kQueueCapacity> queue_{};
   int queue_size_ = 0;
   std::array<InnovationRecord, kRecordCapacity> records_{};
@@ -222,6 +241,8 @@ void Navigator<L>::reset(const InitialState& init) {
   omega_ib_b_.setZero();
   mag_state_ = MagFusionState{};
   mag_state_.t_prev_s = init.t_s;
+  pos_rejected_since_s_ = vel_rejected_since_s_ = NAN;
+  covariance_repairs_ = 0;
   queue_size_ = 0;
   num_records_ = 0;
 }
@@ -267,6 +288,7 @@ void Navigator<L>::push_imu(double t_k, const Vec3& dtheta_raw_b, const Vec3& dv
   }
   if (t_k - t_s_ > tol) propagate(dtheta_rem, dvel_rem, var_att_rem, var_vel_rem, t_k - t_s_);
   t_s_ = t_k;
+  check_health(false);
 }
 
 template <class L>
@@ -352,15 +374,45 @@ void Navigator<L>::propagate(const Vec3& dtheta_raw_b, const Vec3& dvel_raw_b, d
 template <class L>
 void Navigator<L>::apply(const Pending& p) {
   if (p.is_gnss) {
-    apply_block(p.t_s, MeasurementKind::kGnssPosition, gnss_position_block<L>(nav_, params_.lever_arm_b_m, p.gnss),
-                params_.gnss_pos_nis_gate, UpdateStatus::kUsed);
+    apply_gnss_block(p.t_s, MeasurementKind::kGnssPosition, L::kPos,
+                     gnss_position_block<L>(nav_, params_.lever_arm_b_m, p.gnss), params_.gnss_pos_nis_gate,
+                     pos_rejected_since_s_);
     if (p.gnss.has_velocity())
-      apply_block(p.t_s, MeasurementKind::kGnssVelocity,
-                  gnss_velocity_block<L>(nav_, params_.lever_arm_b_m, omega_ib_b_, p.gnss),
-                  params_.gnss_vel_nis_gate, UpdateStatus::kUsed);
+      apply_gnss_block(p.t_s, MeasurementKind::kGnssVelocity, L::kVel,
+                       gnss_velocity_block<L>(nav_, params_.lever_arm_b_m, omega_ib_b_, p.gnss),
+                       params_.gnss_vel_nis_gate, vel_rejected_since_s_);
+    check_health(true);
   } else {
     apply_mag(p.mag);
   }
+}
+
+template <class L>
+void Navigator<L>::apply_gnss_block(double t_s, MeasurementKind kind, int b, const MeasurementBlock<3, L::kSize>& m,
+                                    double nis_gate, double& rejected_since_s) {
+  const InnovationStats<3> st = innovation_stats(P_, m);
+  if (!(nis_gate > 0.0) || st.nis <= nis_gate) {
+    rejected_since_s = NAN;
+    add_record(t_s, kind, UpdateStatus::kUsed, m.z, st.s_diag, st.nis);
+    update(m, nullptr);
+    return;
+  }
+  if (std::isnan(rejected_since_s)) rejected_since_s = t_s;
+  const double t_reset = params_.gnss_reset_after_s;
+  if (!(t_reset > 0.0) || t_s - rejected_since_s < t_reset - params_.time_tolerance_s) {
+    add_record(t_s, kind, UpdateStatus::kGated, m.z, st.s_diag, st.nis);
+    return;
+  }
+  // Reset (§8a): x[b..b+2] = z puts the antenna on the fix; P forgets the block, keeps R.
+  add_record(t_s, kind, UpdateStatus::kReset, m.z, st.s_diag, st.nis);
+  StateVec x = StateVec::Zero();
+  x.template segment<3>(b) = m.z;
+  P_.template middleRows<3>(b).setZero();
+  P_.template middleCols<3>(b).setZero();
+  P_.template block<3, 3>(b, b) = m.r.asDiagonal();
+  feedback(x);
+  if (tape_) tape_->mark_reset();
+  rejected_since_s = NAN;
 }
 
 template <class L>
@@ -429,6 +481,16 @@ void Navigator<L>::apply_magnitude(const MagSample& s, UpdateStatus checks) {
   apply_block(s.t_s, MeasurementKind::kMagMagnitude,
               magnetometer_magnitude_block<L>(m_used_b, m_n_hat, params_.mag.white_T, P_), params_.mag.heading_nis_gate,
               checks);
+}
+
+template <class L>
+void Navigator<L>::check_health(bool repair) {
+  const bool finite = std::isfinite(nav_.lat_rad) && std::isfinite(nav_.lon_rad) && std::isfinite(nav_.height_m) &&
+                      nav_.vel_n.allFinite() && nav_.q_nb.coeffs().allFinite() && P_.diagonal().allFinite();
+  if (!finite || (repair && !P_.allFinite()))
+    throw std::runtime_error("numerical failure at t = " + std::to_string(t_s_) +
+                             " s: the navigation state or its covariance is no longer finite (§8b)");
+  if (repair && repair_covariance(P_)) ++covariance_repairs_;
 }
 
 template <class L>

@@ -1,9 +1,10 @@
 // What the smoother needs from a forward pass (docs/algorithm.md §10): one record per
 // propagation, holding node j (its state, estimates and P+_j), the transition Phi_j and
 // prediction P-_{j+1} into node j+1, the filter's correction dx_{j+1} there (every feedback until
-// the next propagation), and the batch rows that node j+1 is (none for a split step's middle;
-// more than one after an IMU step too short to propagate, §8). The navigator fills it when given one;
-// storage grows to the longest stretch recorded and is then reused.
+// the next propagation), whether a GNSS reset happened there (§8a), and the batch rows that node
+// j+1 is (none for a split step's middle; more than one after an IMU step too short to propagate,
+// §8). The navigator fills it when given one; storage grows to the longest stretch recorded and
+// is then reused.
 #pragma once
 
 #include <cstddef>
@@ -31,6 +32,7 @@ struct SmootherRecord {
   typename L::Mat P_minus_next;
   typename L::Vec dx_next;
   RowRange rows_of_next;  // the batch rows node j+1 is
+  bool reset_next = false;  // a GNSS block reset its states at node j+1 (§8a): the pass restarts at j
 };
 
 template <class L>
@@ -47,6 +49,7 @@ class SmootherTape {
     r.P_plus = P_plus;
     r.dx_next.setZero();
     r.rows_of_next = RowRange{};
+    r.reset_next = false;
   }
 
   /// The propagation of the open record.
@@ -60,6 +63,12 @@ class SmootherTape {
   /// part of node 0 itself and nothing is recorded.
   void add_correction(const typename L::Vec& x) {
     if (size_ > 0) records_[size_ - 1].dx_next += x;
+  }
+
+  /// A GNSS reset (§8a) at the node the open record leads to; before the first propagation it
+  /// is part of node 0 itself and nothing is recorded.
+  void mark_reset() {
+    if (size_ > 0) records_[size_ - 1].reset_next = true;
   }
 
   /// The node current now is batch row `row`: the node the last record leads to, or before the
