@@ -37,8 +37,8 @@ import pytest
 
 from insfusion.params import (KIND_GNSS_POSITION, KIND_GNSS_VELOCITY, KIND_MAG, KIND_MAG_HEADING,
                               KIND_MAG_MAGNITUDE, MAG_FUSION_AUTO, MAG_FUSION_HEADING, STATUS_GATED,
-                              STATUS_GATED_DIP, STATUS_GATED_MAGNITUDE, STATUS_STALE, STATUS_USED,
-                              FilterParams, InitialState)
+                              STATUS_GATED_DIP, STATUS_GATED_MAGNITUDE, STATUS_RESET, STATUS_STALE,
+                              STATUS_USED, FilterParams, InitialState)
 from insfusion.reference import earth as ref_earth
 from insfusion.reference import error_model as ref_em
 from insfusion.reference import kalman as ref_kalman
@@ -724,6 +724,11 @@ LAYOUT_VARIANTS = {
                "mag_fusion": MAG_FUSION_AUTO, "gyro_scale_sigma": 1e-3, "accel_scale_sigma": 2e-3, **_MAG_CHECKS},
 }
 VARIANTS.update(LAYOUT_VARIANTS)
+# GNSS recovery (§8a): the gates of "nis_gates", a 3 s reset time, and faults in the fixes
+# (_gnss_faults) that only a reset gets past.
+VARIANTS["gnss_reset"] = {**VARIANTS["nis_gates"], "gnss_reset_after_s": 3.0}
+GNSS_JUMP_AFTER_S, GNSS_JUMP_M = 20.0, 20.0                      # the antenna really moved north
+GNSS_VEL_FAULT_S, GNSS_VEL_FAULT_M_S = (30.0, 36.0), 2.0         # a velocity offset east for 6 s
 # prior 1-sigma of the optional blocks (the hard iron large enough to be learned in "learning")
 BLOCK_SIGMA = {"mag_bias": 0.5e-6, "field_error": 0.14e-6, "gyro_scale": 1e-3, "accel_scale": 2e-3}
 LEARNING_HARD_IRON_SIGMA_T = 4e-6
@@ -747,6 +752,18 @@ def _initial_for_layout(init: InitialState, layout, learning: bool) -> InitialSt
                                gyro_scale=np.array([1e-3, -2e-3, 5e-4]), accel_scale=np.array([-1e-3, 2e-3, 1e-3]))
 
 
+def _gnss_faults(gnss, t0):
+    """The fixes of variant gnss_reset: moved north from GNSS_JUMP_AFTER_S on, and a velocity offset
+    in GNSS_VEL_FAULT_S (relative to t0)."""
+    g = gnss.copy()
+    t = g[:, 0] - t0
+    moved = t > GNSS_JUMP_AFTER_S
+    M = np.array([ref_earth.radii(lat)[0] for lat in g[moved, 1]])
+    g[moved, 1] += GNSS_JUMP_M / (M + g[moved, 3])
+    g[(t > GNSS_VEL_FAULT_S[0]) & (t < GNSS_VEL_FAULT_S[1]), 5] += GNSS_VEL_FAULT_M_S
+    return g
+
+
 def _variant_args(scenario, name):
     """(params, positional run_batch arguments, keyword arguments) of a variant."""
     params = dataclasses.replace(scenario["params"], **VARIANTS.get(name, {}))
@@ -754,7 +771,8 @@ def _variant_args(scenario, name):
     layout = layout_of(params)
     if layout.n > 15:
         init = _initial_for_layout(init, layout, learning=name == "mag_blocks_learning")
-    args = (params, init, scenario["imu"], scenario["gnss"], scenario["mag"])
+    gnss = _gnss_faults(scenario["gnss"], scenario["imu"][0, 0]) if name == "gnss_reset" else scenario["gnss"]
+    args = (params, init, scenario["imu"], gnss, scenario["mag"])
     keyword = INPUT_VARIANTS.get(name)
     kwargs = {keyword: scenario[keyword]} if keyword else {}
     return params, args, kwargs
@@ -778,7 +796,7 @@ def runs(request, scenario, _run_cache):
     return _run(scenario, _run_cache, request.param)
 
 
-STATE_15_VARIANTS = [v for v in list(VARIANTS) + list(INPUT_VARIANTS) if v not in LAYOUT_VARIANTS]
+STATE_15_VARIANTS = [v for v in list(VARIANTS) + list(INPUT_VARIANTS) if v not in LAYOUT_VARIANTS and v != "gnss_reset"]
 
 
 def _ned_m(nav_a, nav_b):
@@ -861,6 +879,12 @@ def test_run_innovations(runs):
     compare_innovations(name, c["innovations"], r["innovations"])
 
 
+def test_run_covariance_repairs(runs):
+    """Both engines count the same covariance repairs (§8b); on these well-posed runs, none."""
+    name, _, c, r = runs
+    assert c["covariance_repairs"] == r["covariance_repairs"] == 0, name
+
+
 def compare_innovations(name: str, a: np.ndarray, b: np.ndarray) -> None:
     """Records: same count, times, kinds, statuses and NaN places; z, diag S and nis to RUN_RTOL
     with a scale per kind and status (a rejected outlier must not set the scale of the rest)."""
@@ -873,7 +897,7 @@ def compare_innovations(name: str, a: np.ndarray, b: np.ndarray) -> None:
     assert np.array_equal(np.isnan(a), np.isnan(b)), "NaN at different places in the records"
     for kind, label in ((KIND_GNSS_POSITION, "gnss_position"), (KIND_GNSS_VELOCITY, "gnss_velocity"),
                         (KIND_MAG, "mag"), (KIND_MAG_HEADING, "mag_heading"), (KIND_MAG_MAGNITUDE, "mag_magnitude")):
-        for status in (STATUS_USED, STATUS_GATED, STATUS_GATED_MAGNITUDE, STATUS_GATED_DIP):
+        for status in (STATUS_USED, STATUS_GATED, STATUS_GATED_MAGNITUDE, STATUS_GATED_DIP, STATUS_RESET):
             rows = (b[:, 1] == kind) & (b[:, 2] == status)
             if not rows.any():
                 continue
@@ -933,6 +957,24 @@ def test_run_scenario_exercises_the_rules(variant, scenario, _run_cache):
     # row 0 is the initial state after the measurements at t_0 (position updated by the t_0 fix)
     assert r["nav"][0, 1] != scenario["init"].lat_rad
     assert np.all(c["std"][0] < np.sqrt(np.diag(scenario["init"].P0)) + 1e-15)
+
+
+def test_run_gnss_reset_exercises_its_rules(scenario, _run_cache):
+    """Variant gnss_reset resets position after the jump and velocity at each end of its fault
+    (on the reference; C++ equal above), and without resets the jump is never followed."""
+    name, params, c, r = _run(scenario, _run_cache, "gnss_reset")
+    rec = r["innovations"]
+    t0 = scenario["imu"][0, 0]
+    for kind, after in ((KIND_GNSS_POSITION, GNSS_JUMP_AFTER_S), (KIND_GNSS_VELOCITY, GNSS_VEL_FAULT_S[0])):
+        resets = rec[(rec[:, 1] == kind) & (rec[:, 2] == STATUS_RESET), 0] - t0
+        assert resets.size >= 1 and after + 2.5 < resets[0] < after + 4.5, (kind, resets)
+    vel_resets = rec[(rec[:, 1] == KIND_GNSS_VELOCITY) & (rec[:, 2] == STATUS_RESET), 0] - t0
+    assert np.any(vel_resets > GNSS_VEL_FAULT_S[1]), vel_resets     # and back when the fault ends
+    no_reset = dataclasses.replace(params, gnss_reset_after_s=0.0)
+    _, args, _ = _variant_args(scenario, "gnss_reset")
+    locked = ref_run_batch(no_reset, *args[1:])["innovations"]
+    late = (locked[:, 1] == KIND_GNSS_POSITION) & (locked[:, 0] - t0 > GNSS_JUMP_AFTER_S + 5.0)
+    assert np.all(locked[late, 2] == STATUS_GATED)
 
 
 @pytest.mark.parametrize("variant", list(LAYOUT_VARIANTS))

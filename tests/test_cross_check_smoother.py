@@ -7,7 +7,8 @@ on and within tol of an IMU sample, fixes without velocity, a stale fix, the mag
 every IMU epoch.
 
 Cases: 15 states (plain, second-order Phi, an increment variance, chi-square gates over the
-whole 40 s with its outlier fixes, heading mode), 21 states with the magnetometer blocks (3-axis;
+whole 40 s with its outlier fixes, the same with GNSS resets after a jump of the fixes and a
+velocity fault (the smoother restarts at each), heading mode), 21 states with the magnetometer blocks (3-axis;
 the hard iron learned by the sphere fit of §5a step 0 in the first 1.7 s; heading mode), 21 with
 the scale factors, 27 (all); most on the first 12 s (1201 rows), two on the whole 4001. In the
 two heading-mode cases the filter uses heading-only updates with the gain held off roll and
@@ -45,6 +46,7 @@ SMOOTH_CASES = {
     "second_order_phi": ("second_order_phi", SHORT_ROWS),
     "increment_var": ("increment_var", SHORT_ROWS),
     "nis_gates_full": ("nis_gates", FULL_ROWS),
+    "gnss_reset_full": ("gnss_reset", FULL_ROWS),
     "mag_blocks_vector": ("mag_blocks_vector", SHORT_ROWS),
     "mag_blocks_learning": ("mag_blocks_learning", SHORT_ROWS),
     "mag_heading": ("mag_heading", SHORT_ROWS),
@@ -195,8 +197,10 @@ def test_cases_exercise_what_they_are_there_for(smooth_runs, scenario):
         # the fit moved the hard iron during the phase
         rows = r["nav"][:, 0] <= t_learning.max()
         assert np.abs(np.diff(r["extra"][rows, :3], axis=0)).max() > 1e-8
-    if variant == "nis_gates":
+    if variant in ("nis_gates", "gnss_reset"):
         assert np.any(rec[:, 2] == 0)
+    if variant == "gnss_reset":
+        assert np.sum(rec[:, 2] == 4) >= 2   # the smoother restarts at each reset (§10 Resets)
     if variant == "second_order_phi":
         assert params.second_order_phi
     assert np.linalg.norm(params.lever_arm_b_m) > 1.0

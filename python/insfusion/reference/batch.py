@@ -111,16 +111,17 @@ def _forward_pass(params: FilterParams, init: InitialState, imu: np.ndarray, gns
         store(k)
 
     out = {"nav": out_nav, "std": out_std, "cov_blocks": out_cov, "bias": out_bias,
-           "extra": out_extra, "innovations": nav.records}
+           "extra": out_extra, "innovations": nav.records, "covariance_repairs": nav.covariance_repairs}
     return nav, out, node_of_row
 
 
 def _smoothed_rows(nodes: SmootherNodes, node_of_row: np.ndarray, t_row_s: np.ndarray) -> dict:
-    """§10: the backward pass over the nodes, and the batch rows of the smoothed states (node
-    state with the feedback of §7 applied with x = dxs, covariance Ps) in the columns of §8;
-    row k is node node_of_row[k] (rows of one node share its state), at the time t_row_s[k]
-    (IMU sample k's)."""
-    dxs, Ps = smoother.rts_backward(nodes.P_plus, nodes.Phi, nodes.P_minus, nodes.dx)
+    """§10: the backward pass over the nodes (restarted before every GNSS reset, §10 Resets),
+    and the batch rows of the smoothed states (node state with the feedback of §7 applied with
+    x = dxs, covariance Ps) in the columns of §8; row k is node node_of_row[k] (rows of one node
+    share its state), at the time t_row_s[k] (IMU sample k's)."""
+    dxs, Ps = smoother.rts_backward(nodes.P_plus, nodes.Phi, nodes.P_minus, nodes.dx,
+                                    nodes.reset)
     n_rows, n = len(node_of_row), Ps.shape[1]
     k0 = GYRO_BIAS.start
     out = {"nav": np.empty((n_rows, len(NAV_COLUMNS))), "std": np.empty((n_rows, n)),

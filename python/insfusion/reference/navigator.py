@@ -4,19 +4,21 @@
 Every IMU step compensates the increments with the bias and scale estimates (§3), mechanizes
 them (§3) and propagates P (§4); GNSS and magnetometer measurements are applied at their own
 time by splitting the IMU step that contains them (§8); each measurement block is a Kalman update
-(§5, §6) followed by feedback into the INS and the estimates and a reset of x (§7). A
-magnetometer sample goes through §5a: while the hard iron is not learned (layouts with kMagBias,
-step 0) it goes to the sphere fit of the hard iron alone (and leaves a field-strength record);
-otherwise the checks and the mode decide
-between the vector and the heading block, and in heading mode with a magnetometer block the
-field-strength block follows the heading one (step 6). The error state has the layout of the
-FilterParams (§0.1, layout.py).
+(§5, §6) followed by feedback into the INS and the estimates and a reset of x (§7); a GNSS
+block whose fixes its chi-square gate has rejected for gnss_reset_after_s resets its states to
+the fix instead (§8a). A magnetometer sample goes through §5a: while the hard iron is not
+learned (layouts with kMagBias, step 0) it goes to the sphere fit of the hard iron alone (and
+leaves a field-strength record); otherwise the checks and the mode decide between the vector
+and the heading block, and in heading mode with a magnetometer block the field-strength block
+follows the heading one (step 6). The error state has the layout of the FilterParams (§0.1,
+layout.py).
 
 When asked (record_nodes, batch.run_batch(smooth=True)) the navigator also keeps the nodes of
 the fixed-interval smoother (§10): before every propagation the node's state and P+, after it
-Phi and P-, and at every feedback its x; run_batch then runs the backward pass (smoother.py) and
-applies the smoothed errors to the stored states with the same feedback as the filter's
-(`feedback`).
+Phi and P-, at every feedback its x, and on the propagation into a node where a GNSS block reset
+its states (§8a) the mark that restarts the backward pass there (§10 Resets); run_batch then runs
+the backward pass (smoother.py) and applies the smoothed errors to the stored states with the
+same feedback as the filter's (`feedback`).
 The heading block's gain is held off roll and pitch (§5, heading_holds_tilt, default true); when
 the filter used such an update, run_batch smooths the nodes of a forward pass of its own with the
 hold released (heading_holds_tilt = False: the full Kalman gain of §6), §10 "Heading-only
@@ -29,9 +31,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..params import (INNOVATION_COLUMNS, KIND_GNSS_POSITION, KIND_GNSS_VELOCITY, KIND_MAG,
-                      KIND_MAG_HEADING, KIND_MAG_MAGNITUDE, MAG_FUSION_AUTO, STATUS_GATED, STATUS_STALE, STATUS_USED, FilterParams, InitialState)
+                      KIND_MAG_HEADING, KIND_MAG_MAGNITUDE, MAG_FUSION_AUTO, STATUS_GATED,
+                      STATUS_RESET, STATUS_STALE, STATUS_USED, FilterParams, InitialState)
 from . import earth, error_model, kalman, magnetometer, measurements
 from .error_model import ACCEL_BIAS, ATT, GYRO_BIAS, K_ATT, POS, VEL
+from .covariance_health import check_finite, repair_covariance
 from .layout import Layout, layout_of
 from .mechanization import NavState, strapdown_step
 from .rotation import euler_from_dcm, quat_from_rotvec, quat_multiply, quat_normalize
@@ -41,6 +45,9 @@ PENDING_CAPACITY = 64  # §8
 # §5, §6.2: the heading block gets no gain on the north and east tilt (while the hold is on,
 # Navigator(heading_holds_tilt=True), the default)
 HEADING_ZERO_GAIN_ROWS = (K_ATT + 0, K_ATT + 1)
+
+# §8a: the states a GNSS block resets to the fix, by record kind
+GNSS_RESET_BLOCKS = {KIND_GNSS_POSITION: POS, KIND_GNSS_VELOCITY: VEL}
 
 
 def _increment_input(layout: Layout) -> np.ndarray:
@@ -88,8 +95,9 @@ class SmootherNodes:
     state at t_j after every update there and before the propagation that leaves t_j.
     Per node: t_s (J+1,), nav (J+1 NavState), estimates (J+1, n - 9: as in `feedback`),
     P_plus (J+1, n, n), dx (J+1, n: the sum of the x fed back at the node, with the hard-iron
-    fit's bm_new - bm_old in kMagBias). Per propagation j -> j+1: Phi (J, n, n) and
-    P_minus (J, n, n), P_minus[j] = P-_{j+1}. The arguments of smoother.rts_backward."""
+    fit's bm_new - bm_old in kMagBias). Per propagation j -> j+1: Phi (J, n, n),
+    P_minus (J, n, n), P_minus[j] = P-_{j+1}, and reset (J,) bool, reset[j]: a GNSS block reset
+    its states at node j+1 (§8a, §10 Resets). The arguments of smoother.rts_backward."""
     t_s: np.ndarray
     nav: list[NavState]
     estimates: np.ndarray
@@ -97,12 +105,14 @@ class SmootherNodes:
     Phi: np.ndarray
     P_minus: np.ndarray
     dx: np.ndarray
+    reset: np.ndarray
 
 
 class _NodeRecorder:
     """Keeps the nodes of §10 as the navigator runs: `close` stores the current node's state and
     P+ before a propagation, `open_next` that propagation's Phi and P- and opens the next node;
-    `add_correction` adds an error vector to the current node's dx."""
+    `add_correction` adds an error vector to the current node's dx; `mark_reset` marks the
+    propagation into the current node (a GNSS reset there, §10 Resets)."""
 
     def __init__(self, n: int):
         self._t_s: list[float] = []
@@ -111,6 +121,7 @@ class _NodeRecorder:
         self._P_plus: list[np.ndarray] = []
         self._Phi: list[np.ndarray] = []
         self._P_minus: list[np.ndarray] = []
+        self._reset: list[bool] = []
         self._dx: list[np.ndarray] = [np.zeros(n)]      # node 0 is open
 
     @property
@@ -120,6 +131,12 @@ class _NodeRecorder:
 
     def add_correction(self, x: np.ndarray) -> None:
         self._dx[-1] = self._dx[-1] + x
+
+    def mark_reset(self) -> None:
+        """A GNSS block reset its states at the current node (§8a): the propagation into it says
+        so (§10 Resets). Node 0 has none, and no node before it to restart."""
+        if self._reset:
+            self._reset[-1] = True
 
     def close(self, t_s: float, state: NavState, estimates: np.ndarray, P: np.ndarray) -> None:
         """The current node's state, before the propagation that leaves it."""
@@ -132,6 +149,7 @@ class _NodeRecorder:
         """The propagation from the node just closed: its Phi and P-; the next node opens."""
         self._Phi.append(Phi.copy())
         self._P_minus.append(P_minus.copy())
+        self._reset.append(False)
         self._dx.append(np.zeros_like(self._dx[-1]))
 
     def nodes(self, t_s: float, state: NavState, estimates: np.ndarray,
@@ -145,7 +163,8 @@ class _NodeRecorder:
             P_plus=np.array(self._P_plus + [P]),
             Phi=np.array(self._Phi).reshape(-1, n, n),
             P_minus=np.array(self._P_minus).reshape(-1, n, n),
-            dx=np.array(self._dx))
+            dx=np.array(self._dx),
+            reset=np.array(self._reset, dtype=bool))
 
 
 def _copy_state(s: NavState) -> NavState:
@@ -216,6 +235,10 @@ class Navigator:
         # §5a step 0, §8: the hard-iron sphere fit of the learning phase under way and its open
         # bin (None: no phase)
         self._hard_iron_fit: magnetometer.HardIronFit | None = None
+        # §8a: per GNSS block (by record kind), the time of the first fix of its current run of
+        # rejections, NaN when the run is empty
+        self._gnss_since_s = {kind: np.nan for kind in GNSS_RESET_BLOCKS}
+        self._covariance_repairs = 0
         self._dtheta_prev_b = np.zeros(3)
         self._dvel_prev_b = np.zeros(3)
         self._omega_ib_b = np.zeros(3)
@@ -368,6 +391,17 @@ class Navigator:
         return magnetometer.HardIronFit(fit.F0_T, fit.L.copy(), fit.eta.copy(), b)
 
     @property
+    def gnss_rejected_since_s(self) -> tuple[float, float]:
+        """(position, velocity): the time of the first fix of each GNSS block's current run of
+        rejections, NaN when the run is empty (§8a)."""
+        return (self._gnss_since_s[KIND_GNSS_POSITION], self._gnss_since_s[KIND_GNSS_VELOCITY])
+
+    @property
+    def covariance_repairs(self) -> int:
+        """Fixes after which P had to be repaired (§8b)."""
+        return self._covariance_repairs
+
+    @property
     def P(self) -> np.ndarray:
         return self._P.copy()
 
@@ -423,6 +457,7 @@ class Navigator:
         if t_s - self._t_s > tol:
             self._step(t_s, dtheta_rest_b, dvel_rest_b, var_att_rest, var_vel_rest)
         self._t_s = t_s  # the state is at t_k even when a step shorter than tol was skipped (§8)
+        self._check_health(whole_P=False)
 
     def push_gnss(self, t_s: float, lat_rad: float, lon_rad: float, height_m: float,
                   vel_n_m_s: np.ndarray, std_pos_ned_m: np.ndarray,
@@ -500,14 +535,21 @@ class Navigator:
             z, H, R = measurements.gnss_position(self._state, self._lever_b, measurement.lat_rad,
                                                  measurement.lon_rad, measurement.height_m,
                                                  measurement.std_pos_ned_m, L)
-            self._update(t_s, KIND_GNSS_POSITION, z, H, R, p.gnss_pos_nis_gate)
+            self._gnss_update(t_s, KIND_GNSS_POSITION, z, H, R, p.gnss_pos_nis_gate)
             if np.all(np.isfinite(measurement.v_n)):
                 z, H, R = measurements.gnss_velocity(self._state, self._lever_b, self._omega_ib_b,
                                                      measurement.v_n, measurement.std_vel_ned_m_s,
                                                      L)
-                self._update(t_s, KIND_GNSS_VELOCITY, z, H, R, p.gnss_vel_nis_gate)
+                self._gnss_update(t_s, KIND_GNSS_VELOCITY, z, H, R, p.gnss_vel_nis_gate)
+            self._check_health(whole_P=True)
+            self._P, repaired = repair_covariance(self._P)
+            self._covariance_repairs += int(repaired)
         else:
             self._apply_mag(t_s, measurement)
+
+    def _check_health(self, whole_P: bool) -> None:
+        s = self._state
+        check_finite(self._t_s, np.r_[s.lat_rad, s.lon_rad, s.height_m, s.v_n, s.q_nb], self._P, whole_P)
 
     def _apply_mag(self, t_s: float, sample: _MagSample) -> None:
         """§5a for one sample: step 0 (learning the hard iron: the sphere fit); else the checks,
@@ -618,6 +660,45 @@ class Navigator:
             self._P = result.P
             self._feedback(result.x)
         return result.accepted
+
+    def _gnss_update(self, t_s: float, kind: int, z: np.ndarray, H: np.ndarray, R: np.ndarray,
+                     nis_gate: float) -> None:
+        """One GNSS block (§8a): within its chi-square gate the Kalman block of §6 with feedback
+        (§7), and the block's run of rejections is emptied; beyond it the run starts at this fix
+        if empty, and once the run has lasted gnss_reset_after_s (> 0, to within tol) the block
+        resets its states to the fix (status 4) instead of being rejected (status 0, nothing
+        changes)."""
+        p = self.params
+        since_s = self._gnss_since_s
+        result = kalman.update_block(self._P, z, H, R, nis_gate)
+        if result.accepted:
+            self._record(t_s, kind, STATUS_USED, z, result.S_diag, result.nis)
+            self._P = result.P
+            self._feedback(result.x)
+            since_s[kind] = np.nan
+            return
+        if np.isnan(since_s[kind]):
+            since_s[kind] = t_s
+        reset_after_s = p.gnss_reset_after_s
+        if not (reset_after_s > 0.0 and t_s - since_s[kind] >= reset_after_s - p.time_tolerance_s):
+            self._record(t_s, kind, STATUS_GATED, z, result.S_diag, result.nis)
+            return
+        # §8a reset: x = 0 but x[b..b+2] = z; rows and columns b..b+2 of P zeroed, then its block
+        # the fix's own covariance R (§5); the feedback of §7 with x (the smoother's dx, §10),
+        # and the smoother's backward pass restarts before this node (§10 Resets)
+        self._record(t_s, kind, STATUS_RESET, z, result.S_diag, result.nis)
+        b = GNSS_RESET_BLOCKS[kind]
+        x = np.zeros(self._layout.n)
+        x[b] = z
+        P = self._P.copy()
+        P[b, :] = 0.0
+        P[:, b] = 0.0
+        P[b, b] = R
+        self._P = P
+        self._feedback(x)
+        if self._nodes is not None:
+            self._nodes.mark_reset()
+        since_s[kind] = np.nan
 
     def _feedback(self, x: np.ndarray) -> None:
         """Correct the INS and the estimates with x (§7, `feedback`); x is then implicitly

@@ -14,6 +14,10 @@ Ps_J = P+_J; for j = J-1 down to 0:
     dxs_j  = A_j e
     Ps_j   = P+_j + A_j (Ps_{j+1} - P-_{j+1}) A_j^T,   then Ps_j = (Ps_j + Ps_j^T) / 2
 
+except after a reset (§10 Resets): when a GNSS block reset its states at node j+1 (§8a), the
+pass restarts at node j as at a last node, dxs_j = 0, Ps_j = P+_j; nothing after a reset reaches
+the nodes before it.
+
 The smoothed state at node j is node j's state with the feedback of §7 applied with x = dxs_j
 (navigator.feedback); its covariance is Ps_j.
 """
@@ -41,14 +45,16 @@ def smoother_gain(P_plus: np.ndarray, Phi: np.ndarray, P_minus_next: np.ndarray)
     return solve_spd(P_minus_next, Phi @ P_plus).T
 
 
-def rts_backward(P_plus: np.ndarray, Phi: np.ndarray, P_minus: np.ndarray,
-                 dx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def rts_backward(P_plus: np.ndarray, Phi: np.ndarray, P_minus: np.ndarray, dx: np.ndarray,
+                 reset: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The backward pass of §10 over J + 1 nodes.
 
     P_plus (J+1, n, n): P+_j of every node; Phi (J, n, n): Phi_j of the propagation j -> j+1;
     P_minus (J, n, n): P_minus[j] = P-_{j+1}, the covariance that propagation predicted;
     dx (J+1, n): dx[j] = dx_j, the corrections fed back at node j (dx[0] does not enter: node 0's
-    own corrections are already in its state).
+    own corrections are already in its state); reset (J,) bool or None (no reset): reset[j], a
+    GNSS block reset its states at node j+1 (§8a), and the pass restarts at node j (§10 Resets:
+    dxs_j = 0, Ps_j = P+_j; dx_{j+1}, P-_{j+1} and Phi_j do not enter).
     Returns dxs (J+1, n), the smoothed error of every node relative to its filter state
     (dxs[J] = 0), and Ps (J+1, n, n), the smoothed covariances (Ps[J] = P+_J)."""
     P_plus = np.asarray(P_plus, dtype=float)
@@ -64,10 +70,19 @@ def rts_backward(P_plus: np.ndarray, Phi: np.ndarray, P_minus: np.ndarray,
         if a.shape != shape:
             raise ValueError(f"{name}: shape {a.shape}, expected {shape} for {n_nodes} nodes of "
                              f"{n} states")
+    reset = (np.zeros(n_nodes - 1, dtype=bool) if reset is None
+             else np.asarray(reset, dtype=bool))
+    if reset.shape != (n_nodes - 1,):
+        raise ValueError(f"reset: shape {reset.shape}, expected ({n_nodes - 1},) for "
+                         f"{n_nodes} nodes")
     dxs = np.zeros((n_nodes, n))
     Ps = np.empty((n_nodes, n, n))
     Ps[-1] = P_plus[-1]
     for j in range(n_nodes - 2, -1, -1):
+        if reset[j]:
+            # §10 Resets: node j restarts as a last node (its dxs_j stays 0)
+            Ps[j] = P_plus[j]
+            continue
         e = dx[j + 1] + dxs[j + 1]
         A = smoother_gain(P_plus[j], Phi[j], P_minus[j])
         dxs[j] = A @ e
