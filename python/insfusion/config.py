@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from .chi_square import same_tail_gate
+from .chi_square import gate_for_probability, same_tail_gate
 from .params import MAG_FUSION_AUTO, MAG_FUSION_HEADING, MAG_FUSION_VECTOR, FilterParams
 from .toml_file import read_toml
 
@@ -150,8 +150,15 @@ class FilterSpec:
     mag_learned_fraction: float = _num(0.1, 0.0, 1.0, doc="the attitude learns from the magnetometer once the hard "
                                        "iron's 1-sigma is down to this fraction of the horizontal field; until then "
                                        "only the field strength is fused (docs/algorithm.md §5a)")
-    gnss_pos_nis_gate: float = _num(0.0, 0.0, doc="chi-square gate on the position NIS, 0 = off")
-    gnss_vel_nis_gate: float = _num(0.0, 0.0, doc="chi-square gate on the velocity NIS, 0 = off")
+    gnss_gate_sigma: float = _num(5.0, 0.0, doc="reject a GNSS position or velocity fix whose NIS is as unlikely, "
+                                  "for consistent data, as a deviation of this many sigma of one normal variable "
+                                  "(5: p = 5.7e-7, NIS > 31.8 at 3 dof), 0 = off")
+    gnss_gate_probability: float = _num(0.0, 0.0, 0.5, doc="the gate as a probability instead: reject a consistent "
+                                        "fix with this probability (1e-6: NIS > 30.7 at 3 dof); 0 = use "
+                                        "gnss_gate_sigma")
+    gnss_reset_after_s: float = _num(5.0, 0.0, doc="once GNSS position (or velocity) fixes have been rejected for "
+                                     "this long, reset it to the fix with the fix's own 1-sigma instead of "
+                                     "rejecting it (docs/algorithm.md §8a), 0 = never")
     mag_nis_gate: float = _num(30.0, 0.0, doc="chi-square gate on the magnetometer NIS (3 dof: "
                                             "p = 1.4e-6 for consistent data), 0 = off")
     imu_gap_noise: bool = _flag(True, "an IMU interval longer than 1.5x the median (samples not logged) adds "
@@ -294,6 +301,9 @@ class Config:
         if preset is not None:
             if not isinstance(preset, dict) or set(preset) != {"name"}:
                 raise ConfigError(f"{source}: [preset] must hold exactly one key, name")
+            if preset["name"] not in cls.preset_names():
+                raise ConfigError(f"{source}: [preset] name: expected one of "
+                                  f"{', '.join(cls.preset_names())}, got {preset['name']!r}")
             base = cls.preset(preset["name"])
         elif base is None:
             base = cls()
@@ -332,6 +342,13 @@ class Config:
     def to_dict(self) -> dict:
         return {name: dataclasses.asdict(getattr(self, name)) for name in SECTIONS}
 
+    def gnss_nis_gate(self) -> float:
+        """The chi-square threshold (3 dof) of the GNSS position and velocity gates, 0 = off."""
+        flt = self.filter
+        if flt.gnss_gate_probability > 0.0:
+            return gate_for_probability(flt.gnss_gate_probability, 3)
+        return same_tail_gate(flt.gnss_gate_sigma ** 2, 1, 3)
+
     def filter_params(self, lever_arm_b_m: np.ndarray | None = None) -> FilterParams:
         """SI parameters for the engines (docs/algorithm.md §9).
 
@@ -348,8 +365,9 @@ class Config:
             accel_markov_time_s=imu.accel_markov_time_s,
             mag_white_T=mag.white_uT * 1e-6,
             mag_gate_fraction=flt.mag_gate_fraction,
-            gnss_pos_nis_gate=flt.gnss_pos_nis_gate,
-            gnss_vel_nis_gate=flt.gnss_vel_nis_gate,
+            gnss_pos_nis_gate=self.gnss_nis_gate(),
+            gnss_vel_nis_gate=self.gnss_nis_gate(),
+            gnss_reset_after_s=flt.gnss_reset_after_s,
             mag_nis_gate=flt.mag_nis_gate,
             lever_arm_b_m=np.array(lever, dtype=float),
             second_order_phi=flt.second_order_phi,

@@ -20,11 +20,10 @@ from .increment_variance import increment_variance
 from .increments import imu_increments
 from .initial_state import dataset_hard_iron_prior_T, initial_state
 from .model_field import mag_array
-from .params import (KIND_GNSS_POSITION, KIND_GNSS_VELOCITY, KIND_MAG, KIND_MAG_HEADING, KIND_MAG_MAGNITUDE,
-                     STATUS_GATED,
-                     STATUS_GATED_DIP, STATUS_GATED_MAGNITUDE, STATUS_STALE, STATUS_USED, FilterParams,
-                     InitialState)
+from .params import FilterParams, InitialState
+from .repeated_samples import without_repeated_imu_samples
 from .solution import Solution
+from .update_summary import summarize_updates
 
 ENGINES = ("cpp", "reference")
 
@@ -55,12 +54,13 @@ def state_blocks(params: FilterParams, engine: str = "cpp") -> dict[str, int]:
 
 
 def prepare(ds: Dataset, config: Config, engine: str = "cpp") -> EngineInputs:
+    ds, repeat_note = without_repeated_imu_samples(ds)
     check_dataset(ds)
     imu = ds.imu
     config, noise_notes = with_measured_noise(config, imu)
     params = config.filter_params(ds.lever_arm_b_m)
     init, how = initial_state(ds, config, state_blocks(params, engine))
-    notes = [how] + noise_notes
+    notes = [how] + noise_notes + ([repeat_note] if repeat_note else [])
     if ds.mag is not None and ds.mag.calibrated and params.mag_bias_states:
         sigma = dataset_hard_iron_prior_T(config, ds) * 1e6
         notes.append("magnetometer samples calibrated: residual hard-iron prior "
@@ -96,43 +96,6 @@ def run_engine(inputs: EngineInputs, engine: str = "cpp", smooth: bool = False) 
     return out
 
 
-def summarize_updates(innovations: np.ndarray) -> list[str]:
-    """One line per sensor: how many updates, how many used, and every rejection by its reason."""
-    lines = []
-    status = innovations[:, 2]
-    gnss = {KIND_GNSS_POSITION: "GNSS position", KIND_GNSS_VELOCITY: "GNSS velocity"}
-    for kind, name in gnss.items():
-        rows = innovations[:, 1] == kind
-        if not rows.any():
-            continue
-        line = (f"{name}: {int(rows.sum())} updates, {int(np.sum(rows & (status == STATUS_USED)))} used, "
-                f"{int(np.sum(rows & (status == STATUS_GATED)))} rejected by the NIS gate")
-        stale = int(np.sum(rows & (status == STATUS_STALE)))
-        if stale:
-            line += f", {stale} before the first IMU sample"
-        lines.append(line)
-    kind = innovations[:, 1]
-    mag = (kind == KIND_MAG) | (kind == KIND_MAG_HEADING) | (kind == KIND_MAG_MAGNITUDE)
-    if mag.any():
-        used = mag & (status == STATUS_USED)
-        line = (f"magnetometer: {int(mag.sum())} records; used: {int(np.sum(used & (kind == KIND_MAG)))} 3-axis, "
-                f"{int(np.sum(used & (kind == KIND_MAG_HEADING)))} heading only, "
-                f"{int(np.sum(used & (kind == KIND_MAG_MAGNITUDE)))} field strength only (the hard iron and the field "
-                f"model's error learning, the attitude untouched); rejected: "
-                f"{int(np.sum(mag & (status == STATUS_GATED_MAGNITUDE)))} by the magnitude check, "
-                f"{int(np.sum(mag & (status == STATUS_GATED_DIP)))} by the dip check, "
-                f"{int(np.sum(mag & (status == STATUS_GATED)))} by the NIS gate")
-        stale = int(np.sum(mag & (status == STATUS_STALE)))
-        if stale:
-            line += f", {stale} before the first IMU sample"
-        lines.append(line)
-        if not np.any(used & (kind != KIND_MAG_MAGNITUDE)):
-            why = ("the hard iron was still being learned from the field strength, which needs the vehicle to turn"
-                   if np.any(used) else "every sample failed the checks above")
-            lines.append(f"magnetometer: the attitude never used it ({why})")
-    return lines
-
-
 def run(ds: Dataset, config: Config | None = None, engine: str = "cpp", smooth: bool = False):
     """Run the navigator on a dataset; returns the Solution (states, 1-sigma, biases, innovations),
     or with smooth=True the pair (filtered, smoothed): the smoothed Solution has the filter's rows
@@ -142,6 +105,9 @@ def run(ds: Dataset, config: Config | None = None, engine: str = "cpp", smooth: 
     out = run_engine(inputs, engine, smooth)
     consider_unestimated_errors(out, config, inputs.gnss)
     notes = list(ds.notes) + inputs.notes + summarize_updates(out["innovations"])
+    if out["covariance_repairs"]:
+        notes.append(f"covariance: found indefinite and repaired {out['covariance_repairs']} times after GNSS "
+                     "updates (rounding; docs/algorithm.md §8b)")
     considered = unestimated_gnss_position_variance(config, inputs.gnss)
     if np.any(considered):
         notes.append(f"GNSS: the Gauss-Markov part of its error ({np.sqrt(considered[0]):.2f} m N/E, "
