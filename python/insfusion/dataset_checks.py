@@ -5,17 +5,81 @@ their files)."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from .dataset import Dataset, DatasetError
 
 
-def _check_array(source: str, name: str, a: np.ndarray, shape_tail: tuple[int, ...]) -> None:
-    if not isinstance(a, np.ndarray) or a.ndim != 1 + len(shape_tail) or a.shape[1:] != shape_tail:
-        got = getattr(a, "shape", type(a).__name__)
-        expected = f"an array of shape (n, {', '.join(map(str, shape_tail))})" if shape_tail else "a 1-D array"
-        raise DatasetError(f"{source}: {name}: expected {expected}, got {got}")
+@dataclass(frozen=True)
+class Field:
+    """One array of a Dataset: its shape after the rows, whether NaN means "not given", and the
+    magnitude beyond which a value cannot be a measurement (a corrupt sample, an overflow)."""
+    sensor: str
+    name: str
+    tail: tuple[int, ...]
+    nan_means_missing: bool
+    limit: float
+    unit: str
+    positive: bool = False
+
+
+FIELDS = (
+    Field("imu", "t_s", (), False, 1e10, "s"),
+    Field("imu", "gyro_rad_s", (3,), False, 100.0, "rad/s"),
+    Field("imu", "accel_m_s2", (3,), False, 2000.0, "m/s^2"),
+    Field("gnss", "t_s", (), False, 1e10, "s"),
+    Field("gnss", "lat_rad", (), False, math.inf, "rad"),      # the range: check_units
+    Field("gnss", "lon_rad", (), False, math.inf, "rad"),
+    Field("gnss", "height_m", (), False, 1e6, "m"),
+    Field("gnss", "vel_ned_m_s", (3,), True, 1e4, "m/s"),
+    Field("gnss", "std_ned_m", (3,), True, 1e6, "m", positive=True),
+    Field("gnss", "std_vel_m_s", (), True, 1e4, "m/s", positive=True),
+    Field("mag", "t_s", (), False, 1e10, "s"),
+    Field("mag", "field_b_T", (3,), False, 1e-2, "T"),
+)
+
+
+def _check_field(source: str, f: Field, a, n: int | None) -> int:
+    """Type, dtype, shape and rows (n: those of the sensor's t_s) of one array; its row count."""
+    name = f"{f.sensor}.{f.name}"
+    shape = f"(n, {', '.join(map(str, f.tail))})" if f.tail else "(n,)"
+    if not isinstance(a, np.ndarray):
+        raise DatasetError(f"{source}: {name}: expected a numpy array of shape {shape}, got {type(a).__name__}")
+    if a.dtype.kind not in "fiu":
+        raise DatasetError(f"{source}: {name}: expected real numbers, got an array of dtype {a.dtype}")
+    if a.ndim != 1 + len(f.tail) or a.shape[1:] != f.tail:
+        raise DatasetError(f"{source}: {name}: expected an array of shape {shape}, got {a.shape}")
+    if n is not None and a.shape[0] != n:
+        raise DatasetError(f"{source}: {name}: has {a.shape[0]} rows, {f.sensor}.t_s has {n}")
+    return a.shape[0]
+
+
+def _rows(a: np.ndarray) -> np.ndarray:
+    return a.reshape(a.shape[0], -1).astype(float)
+
+
+def _check_finite(source: str, f: Field, a: np.ndarray) -> None:
+    """Finite, or NaN where that means "not given"; the first bad sample named."""
+    rows = _rows(a)
+    ok = np.isfinite(rows) | (np.isnan(rows) if f.nan_means_missing else False)
+    bad = np.flatnonzero(~ok.all(axis=1))
+    if bad.size:
+        raise DatasetError(f"{source}: {f.sensor}.{f.name}: sample {bad[0]} is not finite")
+
+
+def _check_magnitude(source: str, f: Field, a: np.ndarray) -> None:
+    """Within the field's limit, positive where a 1-sigma (NaN, "not given", passes)."""
+    rows = _rows(a)
+    with np.errstate(invalid="ignore"):
+        wild = (np.abs(rows) > f.limit) | ((rows <= 0.0) if f.positive else False)
+    bad = np.flatnonzero(wild.any(axis=1))
+    if bad.size:
+        v = ", ".join(f"{x:.6g}" for x in rows[bad[0]])
+        what = "positive values" if f.positive else "magnitudes"
+        raise DatasetError(f"{source}: {f.sensor}.{f.name}: sample {bad[0]} is ({v}): expected {what} up to "
+                           f"{f.limit:g} {f.unit}")
 
 
 MAX_GYRO_RAD_S = math.radians(2000.0)    # the widest range of a MEMS gyro
@@ -55,44 +119,35 @@ def check_units(ds: Dataset) -> None:
 
 
 def check_dataset(ds: Dataset) -> None:
-    """Shapes, finiteness and time order of a Dataset built in memory (readers check their files)."""
+    """Types, shapes, finiteness, magnitudes and time order of a Dataset built in memory (readers
+    check their files); units told by magnitude (check_units) before any sample is called wild."""
     src = ds.source
+    fields = [f for f in FIELDS if getattr(ds, f.sensor) is not None]
+    rows = {}
+    for f in fields:
+        a = getattr(getattr(ds, f.sensor), f.name)
+        rows[f.sensor] = _check_field(src, f, a, rows.get(f.sensor))
+    if rows["imu"] < 2:
+        raise DatasetError(f"{src}: imu: expected at least 2 samples, got {rows['imu']}")
     imu = ds.imu
-    _check_array(src, "imu.t_s", imu.t_s, ())
-    n = imu.t_s.shape[0]
-    for name, a in (("imu.gyro_rad_s", imu.gyro_rad_s), ("imu.accel_m_s2", imu.accel_m_s2)):
-        _check_array(src, name, a, (3,))
-        if a.shape[0] != n:
-            raise DatasetError(f"{src}: {name}: has {a.shape[0]} rows, imu.t_s has {n}")
-    if n < 2:
-        raise DatasetError(f"{src}: imu: expected at least 2 samples, got {n}")
-    for name, a in (("imu.t_s", imu.t_s), ("imu.gyro_rad_s", imu.gyro_rad_s), ("imu.accel_m_s2", imu.accel_m_s2)):
-        bad = np.flatnonzero(~np.isfinite(np.asarray(a, dtype=float)).reshape(n, -1).all(axis=1))
-        if bad.size:
-            raise DatasetError(f"{src}: {name}: sample {bad[0]} is not finite")
     for name, flags in (("imu.gyro_clipped", imu.gyro_clipped), ("imu.accel_clipped", imu.accel_clipped)):
-        if flags is not None and (np.shape(flags) != (n, 3) or np.asarray(flags).dtype != bool):
-            raise DatasetError(f"{src}: {name}: expected a bool array of shape ({n}, 3) or None, got "
+        if flags is not None and (np.shape(flags) != (rows["imu"], 3) or np.asarray(flags).dtype != bool):
+            raise DatasetError(f"{src}: {name}: expected a bool array of shape ({rows['imu']}, 3) or None, got "
                                f"{np.asarray(flags).dtype} {np.shape(flags)}")
+    arrays = [(f, getattr(getattr(ds, f.sensor), f.name)) for f in fields]
+    for f, a in arrays:
+        _check_finite(src, f, a)
+    check_units(ds)
+    for f, a in arrays:
+        _check_magnitude(src, f, a)
     steps = np.diff(imu.t_s)
     if np.any(steps <= 0):
         i = int(np.flatnonzero(steps <= 0)[0]) + 1
         raise DatasetError(f"{src}: imu.t_s: sample {i} (t = {float(imu.t_s[i]):.9g} s) does not come after "
                            f"sample {i - 1} (t = {float(imu.t_s[i - 1]):.9g} s)")
-    if ds.gnss is not None:
-        g = ds.gnss
-        m = g.t_s.shape[0]
-        for name, a in (("gnss.lat_rad", g.lat_rad), ("gnss.lon_rad", g.lon_rad), ("gnss.height_m", g.height_m),
-                        ("gnss.t_s", g.t_s)):
-            _check_array(src, name, a, ())
-            if a.shape[0] != m or not np.all(np.isfinite(a)):
-                raise DatasetError(f"{src}: {name}: expected {m} finite values")
-        if np.any(np.diff(g.t_s) < 0):
-            raise DatasetError(f"{src}: gnss.t_s: time goes backwards")
-    if ds.mag is not None:
-        _check_array(src, "mag.field_b_T", ds.mag.field_b_T, (3,))
-        if ds.mag.field_b_T.shape[0] != ds.mag.t_s.shape[0] or not np.all(np.isfinite(ds.mag.field_b_T)):
-            raise DatasetError(f"{src}: mag: expected finite field rows, one per time")
-        if np.any(np.diff(ds.mag.t_s) < 0):
-            raise DatasetError(f"{src}: mag.t_s: time goes backwards")
-    check_units(ds)
+    for sensor in ("gnss", "mag"):
+        part = getattr(ds, sensor)
+        if part is not None and np.any(np.diff(part.t_s) < 0):
+            i = int(np.flatnonzero(np.diff(part.t_s) < 0)[0]) + 1
+            raise DatasetError(f"{src}: {sensor}.t_s: sample {i} (t = {float(part.t_s[i]):.9g} s) comes before "
+                               f"sample {i - 1} (t = {float(part.t_s[i - 1]):.9g} s): time goes backwards")

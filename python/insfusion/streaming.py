@@ -3,6 +3,11 @@
 Rates in, as in the dataset files: each IMU sample is the mean rate over the interval ending at
 its stamp and is turned into increments here. The model field for the magnetometer is taken
 from the geomagnetic model at the current position, refreshed every `field_refresh_s`.
+
+A sample with a non-finite value (a sensor glitch, a NaN the driver passed on) is dropped and
+counted by reason in `dropped` (a GNSS fix with a non-finite velocity keeps its position); the
+next IMU sample then spans the gap, as after a dropout. Time going backwards is the caller's
+error and raises ValueError.
 """
 from __future__ import annotations
 
@@ -48,26 +53,50 @@ class Navigator:
         self._field_refresh_s = field_refresh_s
         self._field_t_s = -math.inf
         self._field_n_T = np.zeros(3)
+        self.dropped: dict[str, int] = {}
+
+    def _push(self, reason: str, push, *args) -> None:
+        """push(*args): the core refuses a non-finite number with a ValueError and changes nothing;
+        such a sample is dropped and counted under reason, any other refusal raised."""
+        try:
+            push(*args)
+        except ValueError:
+            if all(np.all(np.isfinite(np.asarray(a, float))) for a in args if a is not None):
+                raise
+            self._count(reason)
+
+    def _count(self, reason: str) -> None:
+        self.dropped[reason] = self.dropped.get(reason, 0) + 1
 
     def push_imu(self, t_s: float, gyro_rad_s, accel_m_s2, var_att_rad2: float = 0.0,
                  var_vel_m2_s2: float = 0.0) -> None:
         """Mean rates over (previous t, t_s]; the optional variances per axis are what this interval's
         increments may be off by beyond the noise model (docs/algorithm.md §8, e.g. a clipped sample)."""
         dt_s = t_s - self._core.time_s
-        if not dt_s > 0:
+        if math.isfinite(t_s) and not dt_s > 0:
             raise ValueError(f"push_imu: t_s = {t_s} does not come after the navigator's time {self._core.time_s}")
-        self._core.push_imu(t_s, np.asarray(gyro_rad_s, float) * dt_s, np.asarray(accel_m_s2, float) * dt_s,
-                            var_att_rad2, var_vel_m2_s2)
+        self._push("imu: a non-finite time, rate or variance", self._core.push_imu, t_s,
+                   np.asarray(gyro_rad_s, float) * dt_s, np.asarray(accel_m_s2, float) * dt_s,
+                   var_att_rad2, var_vel_m2_s2)
 
     def push_gnss(self, t_s: float, lat_rad: float, lon_rad: float, height_m: float, vel_ned_m_s=None,
                   std_ned_m=None, std_vel_m_s: float | None = None) -> None:
         spec = self.config.gnss
         std = np.asarray(std_ned_m if std_ned_m is not None else (spec.std_n_m, spec.std_n_m, spec.std_d_m), float)
         vel = None if vel_ned_m_s is None else np.asarray(vel_ned_m_s, float)
+        if vel is not None and np.all(np.isnan(vel)):
+            vel = None   # all-NaN: the receiver gave no velocity
         std_vel = None if vel is None else np.full(3, std_vel_m_s or spec.velocity_rms_m_s)
-        self._core.push_gnss(t_s, lat_rad, lon_rad, height_m, std, vel, std_vel)
+        if vel is not None and not (np.all(np.isfinite(vel)) and np.all(np.isfinite(std_vel))):
+            self._count("gnss: a non-finite velocity or velocity 1-sigma (the position used)")
+            vel = std_vel = None
+        self._push("gnss: a non-finite time, position or position 1-sigma", self._core.push_gnss,
+                   t_s, lat_rad, lon_rad, height_m, std, vel, std_vel)
 
     def push_mag(self, t_s: float, field_b_T, model_n_T=None) -> None:
+        if not math.isfinite(t_s):
+            self._count("magnetometer: a non-finite time, field or model field")
+            return
         if model_n_T is None:
             if t_s - self._field_t_s >= self._field_refresh_s:
                 years = geomag.decimal_year(self._start_time_utc) + t_s / (365.25 * 86400.0)
@@ -75,7 +104,8 @@ class Navigator:
                                              float).reshape(3)
                 self._field_t_s = t_s
             model_n_T = self._field_n_T
-        self._core.push_mag(t_s, np.asarray(field_b_T, float), np.asarray(model_n_T, float))
+        self._push("magnetometer: a non-finite time, field or model field", self._core.push_mag, t_s,
+                   np.asarray(field_b_T, float), np.asarray(model_n_T, float))
 
     def __getattr__(self, name):
         # time_s, lat_rad, lon_rad, height_m, vel_n_m_s, q_nb, euler_rad, biases, covariance, ...

@@ -1,0 +1,101 @@
+"""Non-finite samples in streaming (docs/algorithm.md §8b): insfusion.Navigator drops them and
+counts each by reason; the core refuses them with a ValueError saying what it expected and stays
+as it was. Dropping must equal not having had the sample: checked against the batch engine on the
+dataset without those samples."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+import insfusion
+from insfusion.engine import prepare, run_engine
+from insfusion.increments import imu_increments
+from test_closed_loop import _true_start
+
+IMU_BAD = (150, 420)        # IMU samples given a NaN rate
+IMU_BAD_TIME = (700,)       # and one given a NaN time
+GNSS_BAD_POS = (7,)         # fixes given a NaN latitude
+GNSS_BAD_VEL = (12, 13)     # fixes given a NaN velocity (position kept)
+MAG_BAD = (300, 301, 302)   # magnetometer samples given a NaN field
+
+
+def _start(ds):
+    init = ds.initial
+    return dict(t0_s=ds.imu.t_s[0], lat_rad=init.lat_rad, lon_rad=init.lon_rad, height_m=init.height_m,
+                euler_rad=init.euler_rad, vel_ned_m_s=init.vel_ned_m_s, lever_arm_b_m=ds.lever_arm_b_m,
+                std_position_m=3.0, std_velocity_m_s=0.3, std_roll_pitch_rad=math.radians(1.0),
+                std_yaw_rad=math.radians(3.0), mag_calibrated=ds.mag.calibrated)
+
+
+@pytest.fixture(scope="module")
+def case():
+    config = insfusion.Config.preset("paper")
+    ds = insfusion.simulate(config, mode="urban", seed=8, duration_s=30.0)
+    ds.initial = _true_start(ds, 3.0, 0.3, math.radians(1.0), math.radians(3.0))   # what _start gives
+    return config, ds, prepare(ds, config)
+
+
+def test_non_finite_samples_are_dropped_counted_and_equal_to_their_absence(case):
+    config, ds, inputs = case
+    gnss, mag = inputs.gnss.copy(), inputs.mag.copy()
+    gyro = ds.imu.gyro_rad_s.copy()
+    gyro[list(IMU_BAD), 1] = np.nan
+    t_imu = ds.imu.t_s.copy()
+    t_imu[list(IMU_BAD_TIME)] = np.nan
+    gnss[list(GNSS_BAD_POS), 1] = np.nan
+    gnss[list(GNSS_BAD_VEL), 5] = np.nan
+    mag[list(MAG_BAD), 2] = np.inf
+    nav = insfusion.Navigator(config, **_start(ds))
+    ig = im = 0
+    for k, t in enumerate(ds.imu.t_s):
+        while ig < len(gnss) and gnss[ig, 0] <= t + 1e-6:
+            g = gnss[ig]
+            nav.push_gnss(g[0], g[1], g[2], g[3], vel_ned_m_s=g[4:7], std_ned_m=g[7:10], std_vel_m_s=g[10])
+            ig += 1
+        while im < len(mag) and mag[im, 0] <= t + 1e-6:
+            nav.push_mag(mag[im, 0], mag[im, 1:4], model_n_T=mag[im, 4:7])
+            im += 1
+        if k > 0:
+            nav.push_imu(t_imu[k], gyro[k], ds.imu.accel_m_s2[k])
+    assert nav.dropped == {
+        "imu: a non-finite time, rate or variance": len(IMU_BAD) + len(IMU_BAD_TIME),
+        "gnss: a non-finite time, position or position 1-sigma": len(GNSS_BAD_POS),
+        "gnss: a non-finite velocity or velocity 1-sigma (the position used)": len(GNSS_BAD_VEL),
+        "magnetometer: a non-finite time, field or model field": len(MAG_BAD),
+    }
+    # The batch engine on the inputs without those samples: the IMU rows after a dropped one
+    # span both intervals with the later sample's rate, as the streaming wrapper integrates them.
+    keep = np.ones(ds.imu.t_s.size, bool)
+    keep[list(IMU_BAD + IMU_BAD_TIME)] = False
+    imu = dataclasses.replace(ds.imu, t_s=ds.imu.t_s[keep], gyro_rad_s=ds.imu.gyro_rad_s[keep],
+                              accel_m_s2=ds.imu.accel_m_s2[keep])
+    thinned = dataclasses.replace(inputs, imu=imu_increments(imu),
+                                  gnss=np.delete(inputs.gnss, list(GNSS_BAD_POS), axis=0),
+                                  mag=np.delete(inputs.mag, list(MAG_BAD), axis=0))
+    thinned.gnss[[k - len(GNSS_BAD_POS) for k in GNSS_BAD_VEL], 4:7] = np.nan   # a fix without velocity
+    row = run_engine(thinned, "cpp")["nav"][-1]
+    assert abs(nav.lat_rad - row[1]) * 6.37e6 < 1e-6
+    np.testing.assert_allclose(nav.vel_n_m_s, row[4:7], atol=1e-9)
+    np.testing.assert_allclose(nav.euler_rad, row[7:10], atol=1e-10)
+
+
+@pytest.mark.parametrize("push, args, message", [
+    ("push_imu", (0.01, [np.nan, 0, 0], [0, 0, 0]), "push_imu: expected finite time and increments"),
+    ("push_imu", (np.inf, [0, 0, 0], [0, 0, 0]), "push_imu: expected finite time and increments"),
+    ("push_gnss", (0.5, 0.7, np.nan, 10.0, [1, 1, 2]), "push_gnss: expected finite time and position"),
+    ("push_gnss", (0.5, 0.7, 0.1, 10.0, [1, 1, 2], [0, np.inf, 0], [0.1, 0.1, 0.1]),
+     "push_gnss: .*either a finite velocity"),
+    ("push_mag", (0.5, [2e-5, 0, np.nan], [2e-5, 0, 4e-5]), "push_mag: expected finite time, measured field"),
+])
+def test_the_core_refuses_a_non_finite_sample_and_stays_as_it_was(case, push, args, message):
+    config, ds, _ = case
+    nav = insfusion.Navigator(config, **{**_start(ds), "t0_s": 0.0})
+    core = nav._core
+    before = (core.time_s, core.lat_rad, core.covariance.copy())
+    with pytest.raises(ValueError, match=message):
+        getattr(core, push)(*args)
+    assert (core.time_s, core.lat_rad) == before[:2]
+    np.testing.assert_array_equal(core.covariance, before[2])
