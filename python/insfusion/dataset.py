@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .toml_file import read_toml
+from .toml_file import read_text, read_toml
 
 
 class DatasetError(ValueError):
@@ -164,17 +164,10 @@ def _read_numbers_fast(lines: list[str], n_columns: int) -> np.ndarray | None:
 def read_csv_columns(path: Path, required: list[str], optional: list[str] = ()) -> dict[str, np.ndarray]:
     """Read a headed CSV of numbers; returns the required and the present optional columns.
 
-    Errors name the file, the line and the column. Empty cells read as NaN only in optional
-    columns; required columns must hold finite numbers."""
-    try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except OSError as exc:
-        raise DatasetError(f"{path}: cannot read: {exc.strerror}") from None
-    except UnicodeDecodeError as exc:
-        line = path.read_bytes()[:exc.start].count(b"\n") + 1
-        raise DatasetError(f"{path}: line {line}: not text (byte 0x{exc.object[exc.start]:02x} at offset "
-                           f"{exc.start} is not UTF-8); expected a CSV of numbers with a header line "
-                           f"{', '.join(required)}") from None
+    Errors name the file, the line and the column. Empty cells (and nan) read as NaN only in
+    optional columns; required columns must hold finite numbers, and no column an infinity."""
+    expected = f"a CSV of numbers with a header line {', '.join(required)}"
+    lines = read_text(path, DatasetError, expected).splitlines()
     if not lines:
         raise DatasetError(f"{path}: empty file, expected a header line with columns "
                            f"{', '.join(required)}")
@@ -186,7 +179,8 @@ def read_csv_columns(path: Path, required: list[str], optional: list[str] = ()) 
     wanted = list(required) + [c for c in optional if c in header]
     index = [header.index(c) for c in wanted]
     fast = _read_numbers_fast(lines[1:], len(header))
-    if fast is not None and np.all(np.isfinite(fast[:, [header.index(c) for c in required]])):
+    if (fast is not None and np.all(np.isfinite(fast[:, [header.index(c) for c in required]]))
+            and not np.any(np.isinf(fast[:, index]))):
         return {col: fast[:, k].copy() for col, k in zip(wanted, index)}
     rows = lines[1:]
     data = np.empty((len(rows), len(wanted)))
@@ -205,7 +199,7 @@ def read_csv_columns(path: Path, required: list[str], optional: list[str] = ()) 
             except ValueError:
                 raise DatasetError(f"{path}: line {i + 2}, column {col}: expected a number, "
                                    f"got {text!r}") from None
-            if not math.isfinite(value) and col in required:
+            if math.isinf(value) or (math.isnan(value) and col in required):
                 raise DatasetError(f"{path}: line {i + 2}, column {col}: expected a finite "
                                    f"number, got {text!r}")
             data[i, j] = value
@@ -222,6 +216,31 @@ def check_times(path: Path | str, t_s: np.ndarray, strictly: bool = True,
         i = int(bad[0]) + 1
         raise DatasetError(f"{path}: {where(i)}: time {float(t_s[i]):.9g} does not come after "
                            f"{float(t_s[i - 1]):.9g} on the row before (time must increase)")
+
+
+def check_lat_lon(path: Path | str, lat_deg: np.ndarray, lon_deg: np.ndarray,
+                  where=lambda i: f"line {i + 2}") -> None:
+    """Latitudes within +-90 deg and longitudes within +-360 deg (beyond: a corrupt number or not
+    degrees); names the first offending row by `where(row index)` (default: a headed CSV's line)."""
+    bad = np.flatnonzero((np.abs(lat_deg) > 90.0) | (np.abs(lon_deg) > 360.0))
+    if bad.size:
+        i = int(bad[0])
+        raise DatasetError(f"{path}: {where(i)}: latitude {float(lat_deg[i]):.9g}, longitude "
+                           f"{float(lon_deg[i]):.9g} deg: expected a latitude within +-90 and a "
+                           f"longitude within +-360 deg")
+
+
+def _column_group(path: Path, c: dict[str, np.ndarray], columns: list[str], m: int) -> np.ndarray:
+    """The (m, len(columns)) array of an optional group of columns, NaN when the file has none of
+    them; a group given in part is an error (which axis would the others be?)."""
+    present = [k for k in columns if k in c]
+    if not present:
+        return np.full((m, len(columns)), math.nan)
+    if len(present) < len(columns):
+        missing = [k for k in columns if k not in c]
+        raise DatasetError(f"{path}: line 1: missing column(s) {', '.join(missing)}; with "
+                           f"{', '.join(present)} the file needs all of {', '.join(columns)}")
+    return np.column_stack([c[k] for k in columns])
 
 
 def _write_csv(path: Path, columns: list[str], data: np.ndarray) -> None:
@@ -347,16 +366,17 @@ def read_dataset(folder: str | Path) -> Dataset:
         c = read_csv_columns(path, GNSS_POSITION_COLUMNS,
                              GNSS_VELOCITY_COLUMNS + GNSS_STD_COLUMNS + [GNSS_STD_VEL_COLUMN])
         check_times(path, c["t_s"])
+        check_lat_lon(path, c["lat_deg"], c["lon_deg"])
         m = len(c["t_s"])
-        nan3 = np.full((m, 3), math.nan)
-        vel = np.column_stack([c[k] for k in GNSS_VELOCITY_COLUMNS]) if "vel_n_m_s" in c else nan3
-        std = np.column_stack([c[k] for k in GNSS_STD_COLUMNS]) if "std_n_m" in c else nan3.copy()
-        if np.any(std <= 0):
-            i = int(np.flatnonzero(np.any(std <= 0, axis=1))[0])
-            raise DatasetError(f"{path}: line {i + 2}: std_n_m/std_e_m/std_d_m must be positive")
+        vel = _column_group(path, c, GNSS_VELOCITY_COLUMNS, m)
+        std = _column_group(path, c, GNSS_STD_COLUMNS, m)
+        std_vel = _column_group(path, c, [GNSS_STD_VEL_COLUMN], m)
+        for columns, a in ((GNSS_STD_COLUMNS, std), ([GNSS_STD_VEL_COLUMN], std_vel)):
+            if np.any(a <= 0):
+                i = int(np.flatnonzero(np.any(a <= 0, axis=1))[0])
+                raise DatasetError(f"{path}: line {i + 2}: {'/'.join(columns)} must be positive")
         gnss = GnssData(t_s=c["t_s"], lat_rad=np.radians(c["lat_deg"]), lon_rad=np.radians(c["lon_deg"]),
-                        height_m=c["height_m"], vel_ned_m_s=vel, std_ned_m=std,
-                        std_vel_m_s=c.get(GNSS_STD_VEL_COLUMN, np.full(m, math.nan)))
+                        height_m=c["height_m"], vel_ned_m_s=vel, std_ned_m=std, std_vel_m_s=std_vel[:, 0])
     if (folder / "mag.csv").exists():
         path = folder / "mag.csv"
         c = read_csv_columns(path, MAG_FILE_COLUMNS)

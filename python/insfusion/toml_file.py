@@ -1,17 +1,32 @@
-"""Reading a TOML file with errors that name it (configurations, dataset.toml, route files)."""
+"""Reading text and TOML files with errors that name them (configurations, dataset.toml, route
+files, the text formats of the readers)."""
 from __future__ import annotations
 
 import tomllib
 from pathlib import Path
 
 
-def read_toml(path: Path, error: type[Exception], what: str = "") -> dict:
-    """The parsed tables of `path`; an unreadable file or invalid TOML raises `error` naming the
-    file (`what`, e.g. " the route", says what could not be read)."""
+def read_text(path: Path, error: type[Exception], expected: str, what: str = "") -> str:
+    """The UTF-8 text of `path`. A file that cannot be read, or holds bytes that are not UTF-8
+    (a binary or garbled file), raises `error` naming the file; for bad bytes also the line and
+    byte offset of the first one, and what was `expected` there (`what`, e.g. " the route",
+    says what could not be read)."""
     try:
-        text = path.read_text(encoding="utf-8")
+        data = path.read_bytes()
     except OSError as exc:
         raise error(f"{path}: cannot read{what}: {exc.strerror}") from None
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise error(f"{path}: line {line}: not text (byte 0x{data[exc.start]:02x} at offset "
+                    f"{exc.start} is not UTF-8); expected {expected}") from None
+
+
+def read_toml(path: Path, error: type[Exception], what: str = "") -> dict:
+    """The parsed tables of `path`; an unreadable file, one that is not UTF-8 or invalid TOML
+    raises `error` naming the file (`what`, e.g. " the route", says what could not be read)."""
+    text = read_text(path, error, "a UTF-8 TOML file", what)
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

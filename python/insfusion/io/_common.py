@@ -12,11 +12,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..dataset import Dataset, DatasetError, ImuData
+from ..toml_file import read_text
 
 __all__ = ["DatasetError", "C_NED_ENU", "C_FRD_FLU", "rot_rpy", "q_from_C", "C_from_q",
            "q_normalize", "euler_from_C", "gps_to_utc", "utc_to_gps", "find_gaps",
            "rate_line", "empty_imu", "UTC", "GPS_EPOCH", "datetime_from_ns",
-           "check_known_options"]
+           "check_known_options", "read_text"]
 
 UTC = dt.timezone.utc
 GPS_EPOCH = dt.datetime(1980, 1, 6, tzinfo=UTC)
@@ -160,6 +161,8 @@ def find_gaps(t_s: np.ndarray, factor: float = 1.5) -> Gaps:
         return Gaps(math.nan, np.zeros(0), np.zeros(0))
     steps = np.diff(t_s)
     nominal = float(np.median(steps))
+    if not nominal > 0:     # mostly repeated stamps: no nominal rate to measure gaps against
+        return Gaps(math.nan, np.zeros(0), np.zeros(0))
     idx = np.flatnonzero(steps > factor * nominal)
     return Gaps(nominal, t_s[idx], steps[idx])
 

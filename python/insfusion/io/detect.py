@@ -197,7 +197,8 @@ def _rate(t: np.ndarray) -> str:
         return f"{t.size} sample(s)"
     g = find_gaps(t)
     nominal = g.nominal_dt_s if not math.isnan(g.nominal_dt_s) else float(np.mean(np.diff(t)))
-    text = (f"{t.size} samples, {1 / nominal:.4g} Hz (median interval {nominal * 1e3:.4g} ms), "
+    rate = 1 / nominal if nominal > 0 else math.nan     # nan: all stamps the same
+    text = (f"{t.size} samples, {rate:.4g} Hz (median interval {nominal * 1e3:.4g} ms), "
             f"t = {t[0]:.3f} .. {t[-1]:.3f} s")
     if g.count:
         k = int(np.argmax(g.lengths_s))
@@ -249,8 +250,10 @@ def describe(ds: Dataset) -> str:
                      f"({np.min(b):.2f} .. {np.max(b):.2f})")
     else:
         lines.append("magnetometer: none")
-    if ds.truth is not None:
+    if ds.truth is not None and ds.truth.t_s.size:
         lines.append(f"truth: {ds.truth.t_s.size} epochs, t = {ds.truth.t_s[0]:.3f} .. {ds.truth.t_s[-1]:.3f} s")
+    elif ds.truth is not None:
+        lines.append("truth: no epochs")
     if ds.orientation is not None:
         lines.append(f"orientation from the log: {ds.orientation.t_s.size} samples, {ds.orientation.source}")
     if ds.C_b_imu is not None:

@@ -25,8 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..dataset import Dataset, GnssData, ImuData, InitialState, MagData, Trajectory
-from ._common import (UTC, DatasetError, C_from_q, euler_from_C, rate_line, rot_rpy, q_from_C)
+from ..dataset import (Dataset, GnssData, ImuData, InitialState, MagData, Trajectory, check_lat_lon,
+                       check_times)
+from ._common import (UTC, DatasetError, C_from_q, euler_from_C, rate_line, read_text, rot_rpy,
+                      q_from_C)
 
 _UNIT = re.compile(r"^\s*(?P<name>[^()]*?)\s*(\((?P<unit>[^()]*)\))?\s*$")
 _SCALE = {"deg": math.pi / 180.0, "rad": 1.0, "deg/s": math.pi / 180.0, "rad/s": 1.0,
@@ -36,11 +38,9 @@ DEFAULT_START = dt.datetime(2025, 1, 1, tzinfo=UTC)
 
 
 def read_csv_si(path: Path, ncols: int, units: tuple[set[str], ...] | None = None) -> tuple[np.ndarray, list[str]]:
-    """(data converted to SI by the header units, column names). Errors name file and line."""
-    try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except OSError as exc:
-        raise DatasetError(f"{path}: cannot read: {exc.strerror}") from None
+    """(data converted to SI by the header units, column names); every value a finite number.
+    Errors name file and line."""
+    lines = read_text(path, DatasetError, f"a gnss-ins-sim CSV of {ncols} column(s)").splitlines()
     if not lines:
         raise DatasetError(f"{path}: empty file (expected a header and {ncols} column(s))")
     header = [h.strip() for h in lines[0].split(",")]
@@ -66,9 +66,12 @@ def read_csv_si(path: Path, ncols: int, units: tuple[set[str], ...] | None = Non
         if len(cells) != ncols:
             raise DatasetError(f"{path}: line {lineno}: {len(cells)} values, expected {ncols}")
         try:
-            rows.append([float(c) for c in cells])
+            values = [float(c) for c in cells]
         except ValueError:
             raise DatasetError(f"{path}: line {lineno}: expected numbers, got {line.strip()!r}") from None
+        if not all(map(math.isfinite, values)):
+            raise DatasetError(f"{path}: line {lineno}: expected finite numbers, got {line.strip()!r}")
+        rows.append(values)
     data = np.array(rows, dtype=float).reshape(-1, ncols) * np.array(scales)
     return data, names
 
@@ -134,9 +137,12 @@ def read_gnssinssim(folder: str | Path, *, run: int = 0, start_time_utc: dt.date
         if names[0].endswith("_x"):
             raise DatasetError(f"{gps_file}: positions in a local frame (virtual inertial frame, "
                                f"ref_frame=1) are not supported; simulate in NED (ref_frame=0)")
+        check_lat_lon(gps_file, np.degrees(gps[:, 0]), np.degrees(gps[:, 1]),
+                      where=lambda i: f"data row {i + 1}")
         if (folder / "gps_time.csv").exists():
             tg, _ = read_csv_si(folder / "gps_time.csv", 1, (SECONDS,))
             tg = tg[:, 0]
+            check_times(folder / "gps_time.csv", tg, strictly=False, where=lambda i: f"data row {i + 1}")
             if tg.size != gps.shape[0]:
                 raise DatasetError(f"{folder / 'gps_time.csv'}: {tg.size} rows, expected "
                                    f"{gps.shape[0]} like {gps_file.name}")
@@ -178,11 +184,12 @@ def read_gnssinssim(folder: str | Path, *, run: int = 0, start_time_utc: dt.date
             raise DatasetError(f"{folder / 'ref_pos.csv'}: positions in a local frame (ref_frame=1) "
                                f"are not supported; simulate in NED (ref_frame=0)")
         vel = read_csv_si(folder / "ref_vel.csv", 3, (SPEED,) * 3)[0] if (folder / "ref_vel.csv").exists() else None
-        if (folder / "ref_att_euler.csv").exists():
-            ypr, _ = read_csv_si(folder / "ref_att_euler.csv", 3, (ANGLE,) * 3)
+        att = next((n for n in ("ref_att_euler.csv", "ref_att_quat.csv") if (folder / n).exists()), None)
+        if att == "ref_att_euler.csv":
+            ypr, _ = read_csv_si(folder / att, 3, (ANGLE,) * 3)
             euler = ypr[:, ::-1].copy()          # yaw, pitch, roll on disk -> roll, pitch, yaw
-        elif (folder / "ref_att_quat.csv").exists():
-            q, _ = read_csv_si(folder / "ref_att_quat.csv", 4)
+        elif att == "ref_att_quat.csv":
+            q, _ = read_csv_si(folder / att, 4)
             euler = euler_from_C(C_from_q(q))
         else:
             euler = None
@@ -190,7 +197,7 @@ def read_gnssinssim(folder: str | Path, *, run: int = 0, start_time_utc: dt.date
             notes.append("gnss-ins-sim: ref_pos.csv without ref_vel.csv or ref_att_*: no truth")
         else:
             n = pos.shape[0]
-            for what, arr in (("ref_vel.csv", vel), ("ref_att", euler)):
+            for what, arr in (("ref_vel.csv", vel), (att, euler)):
                 if arr.shape[0] != n:
                     raise DatasetError(f"{folder / what}: {arr.shape[0]} rows, expected {n} like ref_pos.csv")
             if n != t.size:

@@ -36,8 +36,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..dataset import Dataset, GnssData, ImuData, InitialState, Trajectory, check_times
-from ._common import (UTC, DatasetError, empty_imu, fmt_vec, gps_to_utc, rate_line, utc_to_gps)
+from ..dataset import Dataset, GnssData, ImuData, InitialState, Trajectory, check_lat_lon, check_times
+from ._common import (UTC, DatasetError, empty_imu, fmt_vec, gps_to_utc, rate_line, read_text,
+                      utc_to_gps)
 
 MGAL = 1e-5     # m/s^2
 PPM = 1e-6
@@ -89,7 +90,18 @@ def _is_float(c: str) -> bool:
         return False
 
 
-def _check_increasing(path, t, strictly=True):
+# beyond these a time column holds a corrupt number (and no datetime the date): the limit of
+# dataset_checks for times, and the GPS weeks that fit in it
+MAX_TIME_S = 1e10
+MAX_GPS_WEEK = 16000
+
+
+def _check_time_column(path, t, strictly=True):
+    """Times within +-MAX_TIME_S that increase (strictly for the IMU); names the first bad row."""
+    bad = np.flatnonzero(np.abs(t) > MAX_TIME_S)
+    if bad.size:
+        raise DatasetError(f"{path}: data row {int(bad[0]) + 1}: time {float(t[bad[0]]):.9g} s: expected "
+                           f"GPS seconds of week (within +-{MAX_TIME_S:g} s)")
     check_times(path, t, strictly, where=lambda i: f"data row {i + 1}")
 
 
@@ -110,7 +122,7 @@ def read_imu_file(path: str | Path, max_dt_s: float = 0.1):
     path = Path(path)
     d = read_table(path, (7, 8), "IMU")
     t = d[:, 0]
-    _check_increasing(path, t)
+    _check_time_column(path, t)
     if d.shape[0] < 2:
         raise DatasetError(f"{path}: one IMU record; expected a stream")
     dt_ = imu_intervals(t)
@@ -144,7 +156,7 @@ def read_gnss_file(path: str | Path, layout: str = "auto"):
         raise DatasetError(f"{path}: gnss_layout: expected auto, kfgins or std_first, got {layout!r}")
     d = read_table(path, (7, 13), "GNSS")
     t = d[:, 0]
-    _check_increasing(path, t)
+    _check_time_column(path, t)
     m = d.shape[0]
     notes = []
     if d.shape[1] == 7:
@@ -165,21 +177,23 @@ def read_gnss_file(path: str | Path, layout: str = "auto"):
                              f"the signs; assumed KF-GINS's (velocity before the std)")
         vel, std = (a, b) if layout == "kfgins" else (b, a)
         vstd = d[:, 10:13]
+        _check_std(path, "velocity", vstd)
         std_v = np.sqrt(np.mean(vstd ** 2, axis=1))
         if np.any(np.ptp(vstd, axis=1) > 1e-12 * np.maximum(1.0, np.max(vstd, axis=1))):
             notes.append(f"kf-gins: GNSS {path.name}: per-axis velocity std differ; kept as their "
                          f"RMS (the dataset has one velocity std)")
         notes.append(f"kf-gins: GNSS {path.name}: 13 columns, layout "
                      f"{'time lat lon h vn ve vd std_n std_e std_d std_v*' if layout == 'kfgins' else 'time lat lon h std_n std_e std_d vn ve vd std_v*'}")
+    _check_std(path, "position", std)
+    check_lat_lon(path, d[:, 1], d[:, 2], where=lambda i: f"data row {i + 1}")
+    return t, np.radians(d[:, 1]), np.radians(d[:, 2]), d[:, 3].copy(), vel, std, std_v, notes
+
+
+def _check_std(path: Path, what: str, std: np.ndarray) -> None:
     bad = np.flatnonzero(~np.all(std > 0, axis=1))
     if bad.size:
-        raise DatasetError(f"{path}: data row {int(bad[0]) + 1}: position std must be positive, "
+        raise DatasetError(f"{path}: data row {int(bad[0]) + 1}: {what} std must be positive, "
                            f"got {std[bad[0]].tolist()}")
-    if np.any(np.abs(d[:, 1]) > 90) or np.any(np.abs(d[:, 2]) > 360):
-        i = int(np.flatnonzero((np.abs(d[:, 1]) > 90) | (np.abs(d[:, 2]) > 360))[0])
-        raise DatasetError(f"{path}: data row {i + 1}: latitude/longitude out of range "
-                           f"({d[i, 1]}, {d[i, 2]} deg)")
-    return t, np.radians(d[:, 1]), np.radians(d[:, 2]), d[:, 3].copy(), vel, std, std_v, notes
 
 
 def write_gnss_file(path: str | Path, sow, gnss: GnssData, std_ned_m_default=None) -> Path:
@@ -213,7 +227,11 @@ def read_nav_file(path: str | Path):
     """(week (N,), sow (N,), lat_rad, lon_rad, h, vel_ned, euler_rad) of an 11-column .nav file."""
     path = Path(path)
     d = read_table(path, (11,), ".nav")
-    _check_increasing(path, d[:, 1], strictly=False)
+    bad = np.flatnonzero((d[:, 0] < 0) | (d[:, 0] > MAX_GPS_WEEK) | (d[:, 0] != np.round(d[:, 0])))
+    if bad.size:
+        raise DatasetError(f"{path}: data row {int(bad[0]) + 1}: GPS week {float(d[bad[0], 0]):.9g}: "
+                           f"expected a whole number 0 to {MAX_GPS_WEEK}")
+    _check_time_column(path, d[:, 1], strictly=False)
     euler = np.radians(d[:, 8:11])
     euler[:, 2] = np.angle(np.exp(1j * euler[:, 2]))   # yaw 0..360 on disk -> (-pi, pi]
     return d[:, 0], d[:, 1], np.radians(d[:, 2]), np.radians(d[:, 3]), d[:, 4].copy(), d[:, 5:8].copy(), euler
@@ -266,23 +284,30 @@ def read_state_std(path: str | Path) -> dict[str, np.ndarray]:
 
 def _yaml(path: Path) -> dict:
     import yaml
+    text = read_text(path, DatasetError, "a KF-GINS YAML configuration")
     try:
-        cfg = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise DatasetError(f"{path}: cannot read: {exc.strerror}") from None
+        cfg = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise DatasetError(f"{path}: not valid YAML: {exc}") from None
-    if not isinstance(cfg, dict) or "imupath" not in cfg:
-        raise DatasetError(f"{path}: not a KF-GINS configuration (no imupath key)")
+    if not isinstance(cfg, dict) or not cfg.get("imupath"):
+        raise DatasetError(f"{path}: not a KF-GINS configuration (no imupath naming the IMU file)")
     return cfg
+
+
+def _finite(x) -> bool:
+    """x is a YAML number (not a boolean) that is a finite float."""
+    try:
+        return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+    except OverflowError:       # an integer beyond the float range
+        return False
 
 
 def _cfg_vec(path, cfg, key, n=3):
     v = cfg.get(key)
     if v is None:
         return None
-    if not isinstance(v, list) or len(v) != n or not all(isinstance(x, (int, float)) for x in v):
-        raise DatasetError(f"{path}: {key}: expected a list of {n} numbers, got {v!r}")
+    if not isinstance(v, list) or len(v) != n or not all(_finite(x) for x in v):
+        raise DatasetError(f"{path}: {key}: expected a list of {n} finite numbers, got {v!r}")
     return np.asarray(v, dtype=float)
 
 
@@ -294,6 +319,20 @@ def _resolve(cfg_path: Path, p: str) -> Path:
         if (base / q).exists():
             return base / q
     return cfg_path.parent / q
+
+
+def _cfg_file(cfg_path: Path, cfg: dict, key: str) -> Path | None:
+    """The file that `key` of the configuration names (None when absent or empty); a value that
+    is not a file name or names no file is the configuration's error, and says so."""
+    value = cfg.get(key)
+    if not value:
+        return None
+    if not isinstance(value, str):
+        raise DatasetError(f"{cfg_path}: {key}: expected a file name, got {value!r}")
+    file = _resolve(cfg_path, value)
+    if not file.is_file():
+        raise DatasetError(f"{cfg_path}: {key}: {file}: no such file")
+    return file
 
 
 # --- dataset level -----------------------------------------------------------------------------
@@ -311,17 +350,20 @@ def read_kfgins(imu: str | Path | None = None, gnss: str | Path | None = None,
     if config is not None:
         cfg_path = Path(config)
         cfg = _yaml(cfg_path)
-        imu = imu or _resolve(cfg_path, str(cfg["imupath"]))
-        if gnss is None and cfg.get("gnsspath"):
-            gnss = _resolve(cfg_path, str(cfg["gnsspath"]))
-        if truth is None and cfg.get("truthpath"):       # insfusion's addition; KF-GINS ignores it
-            truth = _resolve(cfg_path, str(cfg["truthpath"]))
+        imu = imu or _cfg_file(cfg_path, cfg, "imupath")
+        if gnss is None:
+            gnss = _cfg_file(cfg_path, cfg, "gnsspath")
+        if truth is None:       # truthpath: insfusion's addition; KF-GINS ignores it
+            truth = _cfg_file(cfg_path, cfg, "truthpath")
         if lever_arm_b_m is None and cfg.get("antlever") is not None:
             lever_arm_b_m = _cfg_vec(cfg_path, cfg, "antlever")
             notes.append(f"kf-gins: lever arm {fmt_vec(lever_arm_b_m)} m from {cfg_path.name} antlever")
         st, et = cfg.get("starttime"), cfg.get("endtime")
-        if crop_to_config and isinstance(st, (int, float)):
-            window = (float(st), float(et) if isinstance(et, (int, float)) and et > 0 else math.inf)
+        if crop_to_config and _finite(st):
+            if abs(st) > MAX_TIME_S:
+                raise DatasetError(f"{cfg_path}: starttime: {float(st):.9g} s: expected GPS seconds of week "
+                                   f"(within +-{MAX_TIME_S:g} s)")
+            window = (float(st), float(et) if _finite(et) and et > 0 else math.inf)
         pos, vel, att = (_cfg_vec(cfg_path, cfg, k) for k in ("initpos", "initvel", "initatt"))
         if pos is not None and vel is not None and att is not None:
             ps, vs, as_ = (_cfg_vec(cfg_path, cfg, k) for k in ("initposstd", "initvelstd", "initattstd"))
@@ -449,7 +491,7 @@ def imu_settings_from_kfgins(path: Path, cfg: dict) -> tuple[dict | None, str]:
     if not isinstance(noise, dict):
         raise DatasetError(f"{path}: imunoise: expected a table of arw, vrw, gbstd, abstd, gsstd, asstd, corrtime")
     rate = cfg.get("imudatarate")
-    if not isinstance(rate, (int, float)) or not rate > 0:
+    if not _finite(rate) or not rate > 0:
         raise DatasetError(f"{path}: imudatarate: expected a positive number (Hz), got {rate!r}")
 
     def largest(table, key):
@@ -461,7 +503,7 @@ def imu_settings_from_kfgins(path: Path, cfg: dict) -> tuple[dict | None, str]:
         return float(np.max(v))
 
     corr = noise.get("corrtime")
-    if not isinstance(corr, (int, float)) or not corr > 0:
+    if not _finite(corr) or not corr > 0:
         raise DatasetError(f"{path}: imunoise: corrtime: expected a positive number (hours), got {corr!r}")
     gb_deg_h, ab_mgal = largest(noise, "gbstd"), largest(noise, "abstd")
     init_bg = _cfg_vec(path, cfg, "initbgstd")

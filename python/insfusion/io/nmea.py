@@ -11,7 +11,8 @@ epoch it follows). From each epoch:
 - 1-sigma from GST (latitude, longitude, altitude std in m) when present, else NaN;
 - the date from RMC (`date=` when there is none; a later midnight is followed).
 
-Sentences with a bad checksum or that cannot be parsed are skipped and counted in the notes.
+Sentences with a bad checksum, that cannot be parsed or whose position is out of range are
+skipped and counted in the notes.
 """
 from __future__ import annotations
 
@@ -30,12 +31,14 @@ DEFAULT_DATE = dt.date(2025, 1, 1)
 
 
 def _f(x):
+    """A field as a finite float; NaN (not given) when empty, not a number, or infinite."""
     if x is None or x == "":
         return math.nan
     try:
-        return float(x)
+        v = float(x)
     except (TypeError, ValueError):
         return math.nan
+    return v if math.isfinite(v) else math.nan
 
 
 def parse_nmea(path: str | Path, *, date: dt.date | None = None):
@@ -73,8 +76,9 @@ def parse_nmea(path: str | Path, *, date: dt.date | None = None):
             continue
         try:
             tod = getattr(msg, "timestamp", None) if kind != "VTG" else None
-            if kind != "VTG" and tod is None:
-                unparsed += 1       # no time: cannot be placed in an epoch
+            if kind != "VTG" and not isinstance(tod, dt.time):
+                unparsed += 1       # no time (pynmea2 leaves a garbled one a string): no epoch
+                first_bad = first_bad or lineno
                 continue
             if kind != "VTG" and (cur is None or cur["tod"] != tod):
                 cur = {"tod": tod, "line": lineno}
@@ -82,9 +86,13 @@ def parse_nmea(path: str | Path, *, date: dt.date | None = None):
             if cur is None:
                 continue
             if kind == "GGA":
+                if not (abs(msg.latitude) <= 90.0 and abs(msg.longitude) <= 180.0):
+                    raise ValueError("latitude or longitude out of range")     # counted as unparsed
                 cur["gga"] = (msg.latitude, msg.longitude, int(msg.gps_qual or 0), _f(msg.altitude),
                               _f(msg.geo_sep), _f(msg.horizontal_dil))
             elif kind == "RMC":
+                if msg.datestamp is not None and not isinstance(msg.datestamp, dt.date):
+                    raise ValueError("garbled date")       # pynmea2 leaves it a string; counted as unparsed
                 cur["rmc"] = (msg.status, _f(msg.spd_over_grnd) * KNOT, _f(msg.true_course),
                               msg.datestamp, msg.latitude, msg.longitude)
             elif kind == "VTG":
@@ -93,7 +101,8 @@ def parse_nmea(path: str | Path, *, date: dt.date | None = None):
                     spd = _f(getattr(msg, "spd_over_grnd_kts", None)) * KNOT
                 cur.setdefault("vtg", (spd, _f(msg.true_track)))
             elif kind == "GST":
-                cur["gst"] = (_f(msg.std_dev_latitude), _f(msg.std_dev_longitude), _f(msg.std_dev_altitude))
+                std = (_f(msg.std_dev_latitude), _f(msg.std_dev_longitude), _f(msg.std_dev_altitude))
+                cur["gst"] = tuple(v if v > 0 else math.nan for v in std)   # a 1-sigma of 0: not given
         except (ValueError, TypeError, AttributeError):
             unparsed += 1
             first_bad = first_bad or lineno

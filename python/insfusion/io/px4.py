@@ -376,7 +376,12 @@ def read_px4(path: str | Path, *, imu_topic: str = "auto", gps_topic: str = "aut
         start = start.astimezone(UTC)
         notes.append(f"px4: start_time_utc given by the caller: {start.isoformat()}")
     elif utc_boot_us is not None:
-        start = dt.datetime(1970, 1, 1, tzinfo=UTC) + dt.timedelta(microseconds=utc_boot_us + t0_us)
+        try:
+            start = dt.datetime(1970, 1, 1, tzinfo=UTC) + dt.timedelta(microseconds=utc_boot_us + t0_us)
+        except OverflowError:   # a corrupt stamp puts the first sample beyond any date
+            raise DatasetError(f"{path}: the first IMU stamp ({t0_us} us of the boot clock) plus the GNSS "
+                               f"time_utc_usec offset ({utc_boot_us} us) is no date: expected microseconds "
+                               f"since 1970 within datetime's years 1 to 9999") from None
     else:
         start = dt.datetime(1970, 1, 1, tzinfo=UTC)
         assumed = True

@@ -111,17 +111,18 @@ def read_rosbag(path: str | Path, *, imu_topic: str | None = None, fix_topic: st
     if not path.exists():
         raise DatasetError(f"{path}: no such file or folder (expected a ROS 1 .bag file or a "
                            f"ROS 2 bag folder)")
+    bag = path
     if path.is_file() and path.suffix in (".db3", ".mcap") or path.name == "metadata.yaml":
-        path = path.parent
+        bag = path.parent    # a ROS 2 bag is its folder; errors still name the file the caller gave
     notes: list[str] = []
     try:
-        reader = AnyReader([path])
+        reader = AnyReader([bag])
         reader.open()
     except Exception as exc:  # rosbags raises its own errors for bad headers, chunks, versions
         raise DatasetError(f"{path}: not a readable ROS bag: {exc}") from None
     try:
         conns = list(reader.connections)
-        kind = "ROS 1" if path.is_file() else "ROS 2"
+        kind = "ROS 1" if bag.is_file() else "ROS 2"
         imu_c = _pick(path, conns, (IMU_TYPE,), "imu", imu_topic, notes)
         if not imu_c:
             have = ", ".join(sorted({f"{c.topic} ({c.msgtype})" for c in conns})) or "none"
@@ -145,7 +146,7 @@ def read_rosbag(path: str | Path, *, imu_topic: str | None = None, fix_topic: st
         imu_rows, fix_rows, mag_rows, vel_rows, transforms = [], [], [], [], {}
         frames = {"imu": set(), "mag": set()}
         want = imu_c + fix_c + mag_c + vel_c + tf_c
-        for c, bag_ns, raw in reader.messages(connections=want):
+        for c, bag_ns, raw in _messages(path, reader, want):
             try:
                 msg = reader.deserialize(raw, c.msgtype)
             except Exception as exc:
@@ -349,11 +350,29 @@ def read_rosbag(path: str | Path, *, imu_topic: str | None = None, fix_topic: st
     notes.append(f"ros: GNSS lever arm {fmt_vec(lever)} m (body FRD; "
                  f"{'given by the caller' if lever_arm_b_m is not None else 'the bag does not say'})")
     ds = Dataset(imu=imu, start_time_utc=start, gnss=gnss, mag=mag, lever_arm_b_m=lever,
-                 source=str(path), notes=notes, orientation=orientation,
+                 source=str(bag), notes=notes, orientation=orientation,
                  C_b_imu=None if C_v_imu is None else C_b_imu, start_time_assumed=assumed)
     if seed_initial:
         _seed_initial(ds, imu_topic_name)
     return ds
+
+
+def _messages(path, reader, connections):
+    """reader.messages() of the connections; whatever rosbags raises on a corrupt chunk, index or
+    record header (its ReaderError, but also KeyError, AssertionError, UnicodeDecodeError...) is
+    a DatasetError naming the bag and the bag time reached."""
+    messages = reader.messages(connections=connections)
+    last_ns = None
+    while True:
+        try:
+            c, bag_ns, raw = next(messages)
+        except StopIteration:
+            return
+        except Exception as exc:
+            where = "before the first message" if last_ns is None else f"after bag time {last_ns} ns"
+            raise DatasetError(f"{path}: corrupt bag data {where}: {type(exc).__name__}: {exc}") from None
+        last_ns = bag_ns
+        yield c, bag_ns, raw
 
 
 def _stamped_rows(rows, what, notes):
