@@ -209,3 +209,19 @@ def test_gnss_fixes_are_taken_at_the_logs_ekf2_gps_delay(cubeorange_ulg, cube):
     assert not any("before their stamps" in n for n in stamped.notes)
     np.testing.assert_array_equal(stamped.gnss.lat_rad, cube.gnss.lat_rad)
     assert stamped.start_time_utc == cube.start_time_utc            # the clock is the receiver's, untouched
+
+
+def test_a_corrupt_imu_stamp_is_found_by_its_neighbours():
+    """A flipped high byte (2^40 us later, or far before boot) marks that sample alone; a real
+    gap of 10 min between two dense stretches marks nothing."""
+    from insfusion.io.px4 import stamps_near_their_neighbours
+    t = np.arange(2000, dtype=np.int64) * 4000 + 10_000_000
+    t[1000:] += 600_000_000                      # a real 10 min gap
+    bad = t.copy()
+    bad[500] += 2 ** 40
+    bad[1500] -= 2 ** 50
+    keep = stamps_near_their_neighbours(bad)
+    assert np.flatnonzero(~keep).tolist() == [500, 1500]
+    assert stamps_near_their_neighbours(t).all()
+    bad[0] += 2 ** 40                            # at the ends too
+    assert not stamps_near_their_neighbours(bad)[0]

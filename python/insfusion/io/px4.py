@@ -146,6 +146,19 @@ def _check_coverage(path, topic: str, t_us: np.ndarray, integral_dt_s: np.ndarra
             f"Expected the IMU at the sensor's rate (PX4: SDLOG_PROFILE with high-rate sensor_combined)")
 
 
+WILD_STAMP_S = 60.0   # no IMU sample lies this far from the stamps around it
+
+
+def stamps_near_their_neighbours(t_us: np.ndarray) -> np.ndarray:
+    """Which stamps lie within WILD_STAMP_S of the stamp before or the one after: an IMU stream is
+    dense, so a sample far from both is a corrupt stamp, while each side of a real gap keeps a
+    near neighbour on its own side."""
+    t = t_us.astype(float)
+    step = np.abs(np.diff(t))
+    inf = np.array([np.inf])
+    return np.minimum(np.concatenate([inf, step]), np.concatenate([step, inf])) <= WILD_STAMP_S * 1e6
+
+
 def _rows(flags, index):
     """Optional per-sample flags taken at index (None stays None)."""
     return None if flags is None else flags[index]
@@ -257,6 +270,13 @@ def read_px4(path: str | Path, *, imu_topic: str = "auto", gps_topic: str = "aut
         imu_name = f"vehicle_imu instance {vi_inst}"
     else:
         t_us, gyro, accel, gyro_clip, accel_clip, imu_name = _read_sensor_combined(path, sc, notes)
+    keep = stamps_near_their_neighbours(t_us)
+    if not keep.all():
+        notes.append(f"px4: {imu_name}: {int(np.sum(~keep))} sample(s) stamped more than {WILD_STAMP_S:g} s from "
+                     f"their neighbours (a corrupt stamp, e.g. a flipped high byte), dropped; the first at "
+                     f"sample {int(np.flatnonzero(~keep)[0])}")
+        t_us, gyro, accel = t_us[keep], gyro[keep], accel[keep]
+        gyro_clip, accel_clip = _rows(gyro_clip, keep), _rows(accel_clip, keep)
     if t_us.size < 2:
         raise DatasetError(f"{path}: topic {imu_name}: {t_us.size} sample(s); expected an IMU stream")
     order = np.argsort(t_us, kind="stable")
