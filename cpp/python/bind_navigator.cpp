@@ -60,6 +60,15 @@ py::array_t<double> records_to_py(const StreamingNavigator& n) {
   });
 }
 
+/// Three numbers from a float64 array (a NumPy row: no copy) or any sequence (converted): the
+/// streaming hot path, a few times cheaper than Eigen's type caster.
+using Float64Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
+Vec3 three(const Float64Array& a, const char* what) {
+  if (a.size() != 3) throw py::value_error(std::string(what) + ": expected 3 numbers, got " + std::to_string(a.size()));
+  const double* p = a.data();
+  return Vec3(p[0], p[1], p[2]);
+}
+
 template <typename Get>
 auto estimate(Get get) {
   return [get](const StreamingNavigator& n) { return vec3_to_py(get(n.visit([](const auto& nav) { return nav.estimates(); }))); };
@@ -73,10 +82,25 @@ void bind_navigator(py::module_& m) {
                                  "layout of the parameters (§0.1).")
       .def(py::init(&make_navigator), py::arg("params"), py::arg("init"), py::arg("t0_s"))
       .def("push_imu",
-           [](StreamingNavigator& n, double t_s, const Vec3& dtheta_b, const Vec3& dvel_b, double var_att,
-              double var_vel) { n.visit([&](auto& nav) { nav.push_imu(t_s, dtheta_b, dvel_b, var_att, var_vel); }); },
+           [](StreamingNavigator& n, double t_s, const Float64Array& dtheta_b, const Float64Array& dvel_b,
+              double var_att, double var_vel) {
+             const Vec3 dtheta = three(dtheta_b, "dtheta_b_rad"), dvel = three(dvel_b, "dvel_b_m_s");
+             n.visit([&](auto& nav) { nav.push_imu(t_s, dtheta, dvel, var_att, var_vel); });
+           },
            py::arg("t_s"), py::arg("dtheta_b_rad"), py::arg("dvel_b_m_s"), py::arg("var_att") = 0.0,
            py::arg("var_vel") = 0.0)
+      .def("push_imu_rates",
+           [](StreamingNavigator& n, double t_s, const Float64Array& gyro, const Float64Array& accel, double var_att,
+              double var_vel) {
+             const Vec3 w = three(gyro, "gyro_rad_s"), f = three(accel, "accel_m_s2");
+             n.visit([&](auto& nav) {
+               const double dt = t_s - nav.time_s();   // mean rates over (time_s, t_s]; push_imu checks the order
+               nav.push_imu(t_s, w * dt, f * dt, var_att, var_vel);
+             });
+           },
+           py::arg("t_s"), py::arg("gyro_rad_s"), py::arg("accel_m_s2"), py::arg("var_att") = 0.0,
+           py::arg("var_vel") = 0.0,
+           "push_imu with the sample's mean rates over the interval since the last one (rad/s, m/s^2).")
       .def("push_gnss",
            [](StreamingNavigator& n, double t_s, double lat_rad, double lon_rad, double height_m,
               const Vec3& std_ned_m, const py::object& vel_n_m_s, const py::object& std_vel_m_s) {
@@ -95,11 +119,11 @@ void bind_navigator(py::module_& m) {
            py::arg("t_s"), py::arg("lat_rad"), py::arg("lon_rad"), py::arg("height_m"), py::arg("std_ned_m"),
            py::arg("vel_n_m_s") = py::none(), py::arg("std_vel_m_s") = py::none())
       .def("push_mag",
-           [](StreamingNavigator& n, double t_s, const Vec3& field_b_T, const Vec3& model_n_T) {
+           [](StreamingNavigator& n, double t_s, const Float64Array& field_b_T, const Float64Array& model_n_T) {
              MagSample s;
              s.t_s = t_s;
-             s.field_b_T = field_b_T;
-             s.model_n_T = model_n_T;
+             s.field_b_T = three(field_b_T, "field_b_T");
+             s.model_n_T = three(model_n_T, "model_n_T");
              n.visit([&](auto& nav) { nav.push_mag(s); });
            },
            py::arg("t_s"), py::arg("field_b_T"), py::arg("model_n_T"))

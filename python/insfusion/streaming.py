@@ -72,12 +72,8 @@ class Navigator:
                  var_vel_m2_s2: float = 0.0) -> None:
         """Mean rates over (previous t, t_s]; the optional variances per axis are what this interval's
         increments may be off by beyond the noise model (docs/algorithm.md §8, e.g. a clipped sample)."""
-        dt_s = t_s - self._core.time_s
-        if math.isfinite(t_s) and not dt_s > 0:
-            raise ValueError(f"push_imu: t_s = {t_s} does not come after the navigator's time {self._core.time_s}")
-        self._push("imu: a non-finite time, rate or variance", self._core.push_imu, t_s,
-                   np.asarray(gyro_rad_s, float) * dt_s, np.asarray(accel_m_s2, float) * dt_s,
-                   var_att_rad2, var_vel_m2_s2)
+        self._push("imu: a non-finite time, rate or variance", self._core.push_imu_rates, t_s, gyro_rad_s,
+                   accel_m_s2, var_att_rad2, var_vel_m2_s2)
 
     def push_gnss(self, t_s: float, lat_rad: float, lon_rad: float, height_m: float, vel_ned_m_s=None,
                   std_ned_m=None, std_vel_m_s: float | None = None) -> None:
@@ -104,8 +100,8 @@ class Navigator:
                                              float).reshape(3)
                 self._field_t_s = t_s
             model_n_T = self._field_n_T
-        self._push("magnetometer: a non-finite time, field or model field", self._core.push_mag, t_s,
-                   np.asarray(field_b_T, float), np.asarray(model_n_T, float))
+        self._push("magnetometer: a non-finite time, field or model field", self._core.push_mag, t_s, field_b_T,
+                   model_n_T)
 
     def __getattr__(self, name):
         # time_s, lat_rad, lon_rad, height_m, vel_n_m_s, q_nb, euler_rad, biases, covariance, ...

@@ -99,3 +99,21 @@ def test_the_core_refuses_a_non_finite_sample_and_stays_as_it_was(case, push, ar
         getattr(core, push)(*args)
     assert (core.time_s, core.lat_rad) == before[:2]
     np.testing.assert_array_equal(core.covariance, before[2])
+
+
+def test_samples_may_be_any_sequence_of_three_numbers_and_nothing_else(case):
+    """Lists, tuples and NumPy rows give the same state; another length is refused, naming the
+    argument, and is not counted as a drop."""
+    config, ds, _ = case
+    states = []
+    for kind in (np.asarray, list, tuple):
+        nav = insfusion.Navigator(config, **_start(ds))
+        for k in range(1, 50):
+            nav.push_imu(ds.imu.t_s[k], kind(ds.imu.gyro_rad_s[k]), kind(ds.imu.accel_m_s2[k]))
+        states.append((nav.lat_rad, *nav.vel_n_m_s, *nav.euler_rad))
+    assert states[0] == states[1] == states[2]
+    with pytest.raises(ValueError, match="gyro_rad_s: expected 3 numbers, got 2"):
+        nav.push_imu(ds.imu.t_s[50], [0.0, 0.0], [0.0, 0.0, 9.8])
+    with pytest.raises(ValueError, match="field_b_T: expected 3 numbers, got 4"):
+        nav.push_mag(ds.imu.t_s[49], [1e-5] * 4, model_n_T=[1e-5] * 3)
+    assert nav.dropped == {}
