@@ -384,3 +384,16 @@ TEST_CASE("the heading block's R: noise over the horizontal field, plus the decl
   const double var_decl = (m_e * m_e * 137e-9 * 137e-9 + m_n * m_n * 89e-9 * 89e-9) / (mh2 * mh2);
   CHECK(without.r(0) == doctest::Approx(0.16e-12 / mh2 + var_decl).epsilon(1e-12));
 }
+
+TEST_CASE_TEMPLATE("the block-diagonal process noise equals G Qc G^T dt for every layout", L, LAYOUTS) {
+  const Truth t;
+  typename L::Mat F;
+  typename L::NoiseInput G;
+  error_model_jacobians<L>(nav_of(t), t.f_b, t.omega_ib_b, noise(), mag_errors(), F, G);
+  typename L::NoiseVec qc;
+  for (int i = 0; i < qc.size(); ++i) qc(i) = 1e-6 * (1.0 + 0.1 * i);   // a different density on every axis
+  const typename L::Mat dense = process_noise(G, qc, 0.01);
+  const typename L::Mat blocks = block_process_noise<L>(G, qc, 0.01);
+  CHECK((blocks - dense).cwiseAbs().maxCoeff() <= 1e-15 * dense.cwiseAbs().maxCoeff());
+  CHECK(dense.cwiseAbs().maxCoeff() > 0.0);
+}

@@ -148,6 +148,23 @@ Eigen::Matrix<double, MatG::RowsAtCompileTime, MatG::RowsAtCompileTime> process_
   return Q;
 }
 
+/// The same Q for a layout's G (error_model_jacobians), using its structure: every noise input
+/// drives one 3-state block (accelerometer white noise the velocity through C_nb, gyro white
+/// noise the attitude through -C_nb, each Gauss-Markov block its own through I), so Q is block
+/// diagonal, Q_bb = G_b diag(qc_b dt) G_b^T: the dense product without its zero terms.
+template <class L>
+typename L::Mat block_process_noise(const typename L::NoiseInput& G, const typename L::NoiseVec& qc, double dt) {
+  typename L::Mat Q = L::Mat::Zero();
+  const auto block = [&](int b, int noise) {
+    const Mat3 G_b = G.template block<3, 3>(b, noise);
+    Q.template block<3, 3>(b, b).noalias() = G_b * (qc.template segment<3>(noise) * dt).asDiagonal() * G_b.transpose();
+  };
+  block(L::kVel, L::kNoiseAccel);
+  block(L::kAtt, L::kNoiseGyro);
+  for (int b = L::kGyroBias; b < L::kSize; b += 3) block(b, L::noise_of(b));
+  return Q;
+}
+
 /// Trapezoidal discrete process noise Qd = (Phi Q Phi^T + Q) / 2 with Q = G Qc G^T dt.
 template <typename Mat, typename MatG, typename VecQ>
 Mat discrete_process_noise(const Mat& Phi, const MatG& G, const VecQ& qc, double dt) {

@@ -357,7 +357,7 @@ void Navigator<L>::propagate(const Vec3& dtheta_raw_b, const Vec3& dvel_raw_b, d
   const Vec3 f_b = cur.dvel_b / dt;
   error_model_jacobians<L>(nav_, f_b, omega_ib_b_, params_.noise, params_.mag.errors, F_, G_);
   // P = Phi P Phi^T + Qd (§4), computed in the cheapest equivalent form.
-  StateMat Q = process_noise(G_, qc_, dt);
+  StateMat Q = block_process_noise<L>(G_, qc_, dt);
   Q.diagonal().template segment<3>(L::kAtt).array() += var_att;
   Q.diagonal().template segment<3>(L::kVel).array() += var_vel;
   if (params_.second_order_phi) {
