@@ -103,15 +103,16 @@ void kalman_update(Eigen::Matrix<double, N, 1>& x, Eigen::Matrix<double, N, N>& 
   using Mat = Eigen::Matrix<double, N, N>;
   for (int i = 0; i < M; ++i) {
     const Eigen::Matrix<double, 1, N> h = m.H.row(i);
-    const Vec a = P * h.transpose();
-    const double s = h.dot(a) + m.r(i);
-    Vec K = a / s;
+    const Vec a = P * h.transpose();   // P h^T, and (h P)^T since P is symmetric
+    const double hph = h.dot(a);
+    Vec K = a / (hph + m.r(i));
     if (gain_mask) K.array() *= gain_mask->array();
     x += K * (m.z(i) - h.dot(x));
-    // Joseph form, in the order B = (I - K h) P, P = B (I - K h)^T + K r K^T.
+    // Joseph form, in the order B = (I - K h) P, P = B (I - K h)^T + K r K^T, with
+    // B h^T = a - K (h a) from a (no product with P beyond a).
     Mat B = P;
-    B.noalias() -= K * (h * P);
-    const Vec Bh = B * h.transpose();
+    B.noalias() -= K * a.transpose();
+    const Vec Bh = a - K * hph;
     P = B;
     P.noalias() -= Bh * K.transpose();
     P.noalias() += m.r(i) * K * K.transpose();
