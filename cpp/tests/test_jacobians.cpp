@@ -10,6 +10,7 @@
 #include <cmath>
 
 #include "insfusion/error_model.hpp"
+#include "insfusion/kalman.hpp"
 #include "insfusion/measurements.hpp"
 
 using namespace insfusion;
@@ -396,4 +397,15 @@ TEST_CASE_TEMPLATE("the block-diagonal process noise equals G Qc G^T dt for ever
   const typename L::Mat blocks = block_process_noise<L>(G, qc, 0.01);
   CHECK((blocks - dense).cwiseAbs().maxCoeff() <= 1e-15 * dense.cwiseAbs().maxCoeff());
   CHECK(dense.cwiseAbs().maxCoeff() > 0.0);
+}
+
+TEST_CASE_TEMPLATE("F X over the navigation rows' nonzero columns equals the dense product", L, LAYOUTS) {
+  const Truth t;
+  typename L::Mat F;
+  typename L::NoiseInput G;
+  error_model_jacobians<L>(nav_of(t), t.f_b, t.omega_ib_b, noise(), mag_errors(), F, G);
+  const typename L::Mat X = L::Mat::Random();
+  const typename L::Mat dense = F * X;
+  const typename L::Mat fast = error_model_times<L::kSize, kBaseStates, L::kHasScaleFactors ? 6 : 0>(F, X);
+  CHECK((fast - dense).cwiseAbs().maxCoeff() <= 1e-14 * dense.cwiseAbs().maxCoeff());
 }

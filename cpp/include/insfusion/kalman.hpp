@@ -43,25 +43,31 @@ void kalman_predict(Eigen::Matrix<double, N, N>& P, const Eigen::Matrix<double, 
 /// F X for the phi-model F of any layout: its navigation rows (0-8) are dense, every row below
 /// (biases, scale factors, magnetometer blocks: Gauss-Markov) is diagonal. Phi = I + F dt
 /// (+ (F dt)^2 / 2) has the same structure, so Phi X is error_model_times(Phi, X) too.
-template <int N>
+/// Lead, Trail: the navigation rows are zero outside their first Lead and last Trail columns
+/// (a layout's F: the 15 base states, and the scale blocks at the end; the magnetometer blocks
+/// do not enter the dynamics); the defaults assume nothing.
+template <int N, int Lead = N, int Trail = 0>
 Eigen::Matrix<double, N, N> error_model_times(const Eigen::Matrix<double, N, N>& F,
                                               const Eigen::Matrix<double, N, N>& X) {
   constexpr int kNav = 9;
   Eigen::Matrix<double, N, N> FX;
-  FX.template topRows<kNav>().noalias() = F.template topRows<kNav>() * X;
+  FX.template topRows<kNav>().noalias() = F.template topLeftCorner<kNav, Lead>() * X.template topRows<Lead>();
+  if constexpr (Trail > 0)
+    FX.template topRows<kNav>().noalias() += F.template topRightCorner<kNav, Trail>() * X.template bottomRows<Trail>();
   FX.template bottomRows<N - kNav>() = F.diagonal().template tail<N - kNav>().asDiagonal() * X.template bottomRows<N - kNav>();
   return FX;
 }
 
 /// First-order prediction with the trapezoidal Qd folded in, using the sparsity of F:
 ///   Phi = I + F dt,  Phi (P + Q/2) Phi^T + Q/2 = A + dt (F A + (F A)^T) + dt^2 F (F A)^T + Q/2,
-///   A = P + Q/2 — the same as kalman_predict(P, Phi, Qd) up to rounding.
-template <int N>
+///   A = P + Q/2 — the same as kalman_predict(P, Phi, Qd) up to rounding. Lead, Trail: as in
+/// error_model_times.
+template <int N, int Lead = N, int Trail = 0>
 void kalman_predict_first_order(Eigen::Matrix<double, N, N>& P, const Eigen::Matrix<double, N, N>& F, double dt,
                                 const Eigen::Matrix<double, N, N>& Q) {
   P.noalias() += 0.5 * Q;
-  const Eigen::Matrix<double, N, N> FA = error_model_times(F, P);
-  const Eigen::Matrix<double, N, N> FAFt = error_model_times<N>(F, FA.transpose());
+  const Eigen::Matrix<double, N, N> FA = error_model_times<N, Lead, Trail>(F, P);
+  const Eigen::Matrix<double, N, N> FAFt = error_model_times<N, Lead, Trail>(F, FA.transpose());
   P.noalias() += dt * (FA + FA.transpose());
   P.noalias() += (dt * dt) * FAFt;
   P.noalias() += 0.5 * Q;

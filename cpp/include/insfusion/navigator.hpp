@@ -365,7 +365,7 @@ void Navigator<L>::propagate(const Vec3& dtheta_raw_b, const Vec3& dvel_raw_b, d
     kalman_predict_trapezoidal(P_, Phi, Q);
     if (tape_) tape_->set_transition(Phi, P_);
   } else {
-    kalman_predict_first_order(P_, F_, dt, Q);
+    kalman_predict_first_order<L::kSize, kBaseStates, L::kHasScaleFactors ? 6 : 0>(P_, F_, dt, Q);
     if (tape_) tape_->set_transition(transition_matrix(F_, dt, false), P_);
   }
   prev_ = cur;
