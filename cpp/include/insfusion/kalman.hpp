@@ -106,7 +106,6 @@ template <int M, int N>
 void kalman_update(Eigen::Matrix<double, N, 1>& x, Eigen::Matrix<double, N, N>& P, const MeasurementBlock<M, N>& m,
                    const Eigen::Matrix<double, N, 1>* gain_mask = nullptr) {
   using Vec = Eigen::Matrix<double, N, 1>;
-  using Mat = Eigen::Matrix<double, N, N>;
   for (int i = 0; i < M; ++i) {
     const Eigen::Matrix<double, 1, N> h = m.H.row(i);
     const Vec a = P * h.transpose();   // P h^T, and (h P)^T since P is symmetric
@@ -116,10 +115,8 @@ void kalman_update(Eigen::Matrix<double, N, 1>& x, Eigen::Matrix<double, N, N>& 
     x += K * (m.z(i) - h.dot(x));
     // Joseph form, in the order B = (I - K h) P, P = B (I - K h)^T + K r K^T, with
     // B h^T = a - K (h a) from a (no product with P beyond a).
-    Mat B = P;
-    B.noalias() -= K * a.transpose();
+    P.noalias() -= K * a.transpose();   // B, in place
     const Vec Bh = a - K * hph;
-    P = B;
     P.noalias() -= Bh * K.transpose();
     P.noalias() += m.r(i) * K * K.transpose();
     symmetrize(P);
