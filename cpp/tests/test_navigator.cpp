@@ -35,6 +35,16 @@ InitialState stationary_start(const Mat3& C_nb) {
   return init;
 }
 
+struct Increments {
+  Vec3 dtheta_b, dvel_b;
+};
+
+/// The increments over dt of an IMU at rest at kLat, kHeight with attitude C_nb: the earth's rate
+/// and the specific force against gravity, in the body frame.
+Increments at_rest(const Mat3& C_nb, double dt) {
+  return {C_nb.transpose() * omega_ie_n(kLat) * dt, -C_nb.transpose() * gravity_n(kLat, kHeight) * dt};
+}
+
 GnssFix fix_at(double t, double north_offset_m = 0.0) {
   GnssFix f;
   f.t_s = t;
@@ -52,8 +62,7 @@ TEST_CASE("closed loop with perfect sensors and perfect GNSS stays on the truth"
   const Mat3 C_nb = dcm_from_euler(Vec3(0.02, -0.01, 1.0));
   Navigator<L15> nav(paper_like_params(), stationary_start(C_nb));
   const double dt = 0.01;
-  const Vec3 dtheta = C_nb.transpose() * omega_ie_n(kLat) * dt;
-  const Vec3 dvel = -C_nb.transpose() * gravity_n(kLat, kHeight) * dt;
+  const auto [dtheta, dvel] = at_rest(C_nb, dt);
   MagSample mag;
   mag.model_n_T = Vec3(17e-6, 1e-6, 48e-6);
   mag.field_b_T = C_nb.transpose() * mag.model_n_T;
@@ -400,8 +409,7 @@ TEST_CASE("an increment variance adds to the attitude and velocity blocks howeve
   // Stationary and level over one short step, F dt ~ 1e-6: P grows by Q to first order.
   const Mat3 C_nb = Mat3::Identity();
   const double dt = 1.0 / 128.0;
-  const Vec3 dtheta = omega_ie_n(kLat) * dt;
-  const Vec3 dvel = -gravity_n(kLat, kHeight) * dt;
+  const auto [dtheta, dvel] = at_rest(C_nb, dt);
   const double var_att = 1e-6, var_vel = 4e-4;
   Navigator<L15> plain(paper_like_params(), stationary_start(C_nb));
   Navigator<L15> whole(paper_like_params(), stationary_start(C_nb));
@@ -456,8 +464,7 @@ TEST_CASE("a real 50 m GNSS jump: rejected by the gate, then the position resets
   params.gnss_reset_after_s = 5.0;
   Navigator<L15> nav(params, stationary_start(C_nb));
   const double dt = 0.01;
-  const Vec3 dtheta = C_nb.transpose() * omega_ie_n(kLat) * dt;
-  const Vec3 dvel = -C_nb.transpose() * gravity_n(kLat, kHeight) * dt;
+  const auto [dtheta, dvel] = at_rest(C_nb, dt);
   std::vector<UpdateStatus> pos_status;  // one per second from the jump at t = 60 s
   for (int k = 1; k < 8000; ++k) {
     const double t = k * dt;
@@ -488,8 +495,7 @@ TEST_CASE("isolated GNSS outliers never reset, however long the rejections add u
   params.gnss_reset_after_s = 2.0;
   Navigator<L15> nav(params, stationary_start(C_nb));
   const double dt = 0.01;
-  const Vec3 dtheta = C_nb.transpose() * omega_ie_n(kLat) * dt;
-  const Vec3 dvel = -C_nb.transpose() * gravity_n(kLat, kHeight) * dt;
+  const auto [dtheta, dvel] = at_rest(C_nb, dt);
   int gated = 0, reset = 0;
   for (int k = 1; k <= 12000; ++k) {
     const double t = k * dt;
