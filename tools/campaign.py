@@ -31,9 +31,10 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 import insfusion
-from insfusion.dataset import Trajectory
+from insfusion.dataset import Trajectory, rows_of
 from insfusion.evaluation.consistency import chi2_quantile, nees
 from insfusion.evaluation.errors import ned_difference, nav_errors
+from insfusion.initial_state import quat_from_euler
 from insfusion.params import KIND_GNSS_POSITION, STATUS_GATED, STATUS_RESET, STATUS_USED
 from insfusion.sim import faults
 
@@ -73,8 +74,7 @@ def ins_only_error(ds, t0: float, t1: float) -> float:
     k1 = int(np.searchsorted(tr.t_s, ds.imu.t_s[0] + t1))
     i0 = int(np.searchsorted(imu.t_s, tr.t_s[k0]))
     i1 = int(np.searchsorted(imu.t_s, tr.t_s[k1]))
-    part = faults.rows_of(imu, np.arange(i0, i1 + 1), imu.t_s.size)
-    from insfusion.initial_state import quat_from_euler
+    part = rows_of(imu, np.arange(i0, i1 + 1))
     rows = insfusion.free_inertial(part, tr.lat_rad[k0], tr.lon_rad[k0], tr.height_m[k0], tr.vel_ned_m_s[k0],
                                    quat_from_euler(tr.euler_rad[k0]))
     d = ned_difference(rows[-1, 1], rows[-1, 2], rows[-1, 3], tr.lat_rad[k1], tr.lon_rad[k1], tr.height_m[k1])[0]

@@ -355,6 +355,7 @@ class Config:
         The dataset's lever arm wins over the configuration's when given."""
         imu, flt, mag = self.imu, self.filter, self.mag
         lever = self.gnss.lever_arm_m if lever_arm_b_m is None else lever_arm_b_m
+        gnss_gate = self.gnss_nis_gate()
         return FilterParams(
             imu_rate_hz=imu.rate_hz,
             gyro_white_rad_s=math.radians(imu.gyro_white_deg_s),
@@ -365,8 +366,8 @@ class Config:
             accel_markov_time_s=imu.accel_markov_time_s,
             mag_white_T=mag.white_uT * 1e-6,
             mag_gate_fraction=flt.mag_gate_fraction,
-            gnss_pos_nis_gate=self.gnss_nis_gate(),
-            gnss_vel_nis_gate=self.gnss_nis_gate(),
+            gnss_pos_nis_gate=gnss_gate,
+            gnss_vel_nis_gate=gnss_gate,
             gnss_reset_after_s=flt.gnss_reset_after_s,
             mag_nis_gate=flt.mag_nis_gate,
             lever_arm_b_m=np.array(lever, dtype=float),

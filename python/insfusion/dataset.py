@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import datetime as dt
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -126,6 +126,15 @@ class Dataset:
     # each came from: the configuration of a run given no preset or --config (cli.py)
     sensor_settings: dict | None = None
     sensor_settings_source: str = ""
+
+
+def rows_of(record, rows: np.ndarray):
+    """A copy of a per-sample record (ImuData, GnssData, MagData, Trajectory: arrays with one row
+    per t_s) holding only `rows` (indices or a bool mask); its other fields as they are."""
+    n = np.shape(record.t_s)[0]
+    kept = {f.name: getattr(record, f.name)[rows] for f in fields(record)
+            if isinstance(getattr(record, f.name), np.ndarray) and getattr(record, f.name).shape[:1] == (n,)}
+    return replace(record, **kept)
 
 
 # --- columns on disk (DESIGN.md §5) ---------------------------------------------------------

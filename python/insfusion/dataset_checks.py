@@ -25,18 +25,20 @@ class Field:
     positive: bool = False
 
 
+MAX_TIME_S = 1e10   # 300 years: beyond it a time is a corrupt number, in any clock
+
 FIELDS = (
-    Field("imu", "t_s", (), False, 1e10, "s"),
+    Field("imu", "t_s", (), False, MAX_TIME_S, "s"),
     Field("imu", "gyro_rad_s", (3,), False, 100.0, "rad/s"),
     Field("imu", "accel_m_s2", (3,), False, 2000.0, "m/s^2"),
-    Field("gnss", "t_s", (), False, 1e10, "s"),
+    Field("gnss", "t_s", (), False, MAX_TIME_S, "s"),
     Field("gnss", "lat_rad", (), False, math.inf, "rad"),      # the range: check_units
     Field("gnss", "lon_rad", (), False, math.inf, "rad"),
     Field("gnss", "height_m", (), False, 1e6, "m"),
     Field("gnss", "vel_ned_m_s", (3,), True, 1e4, "m/s"),
     Field("gnss", "std_ned_m", (3,), True, 1e6, "m", positive=True),
     Field("gnss", "std_vel_m_s", (), True, 1e4, "m/s", positive=True),
-    Field("mag", "t_s", (), False, 1e10, "s"),
+    Field("mag", "t_s", (), False, MAX_TIME_S, "s"),
     Field("mag", "field_b_T", (3,), False, 1e-2, "T"),
 )
 

@@ -7,7 +7,7 @@ import dataclasses
 
 import numpy as np
 
-from .dataset import Dataset
+from .dataset import Dataset, rows_of
 
 
 def without_repeated_imu_samples(ds: Dataset) -> tuple[Dataset, str | None]:
@@ -21,11 +21,7 @@ def without_repeated_imu_samples(ds: Dataset) -> tuple[Dataset, str | None]:
     if not repeat.any():
         return ds, None
     keep = np.concatenate([[True], ~repeat])
-    fields = {f.name: getattr(imu, f.name) for f in dataclasses.fields(imu)}
-    for name, v in fields.items():
-        if isinstance(v, np.ndarray) and v.shape[:1] == keep.shape:
-            fields[name] = v[keep]
     first = int(np.flatnonzero(repeat)[0]) + 1
     note = (f"imu: {int(repeat.sum())} samples were repeats of the sample before (same time and values) and were "
             f"dropped, the first at sample {first} (t = {float(t[first]):.6f} s)")
-    return dataclasses.replace(ds, imu=type(imu)(**fields)), note
+    return dataclasses.replace(ds, imu=rows_of(imu, keep)), note

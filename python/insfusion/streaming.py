@@ -1,7 +1,7 @@
 """The streaming navigator for real-time loops: push samples as they come, read the state.
 
 Rates in, as in the dataset files: each IMU sample is the mean rate over the interval ending at
-its stamp and is turned into increments here. The model field for the magnetometer is taken
+its stamp, turned into increments by the core (push_imu_rates). The model field for the magnetometer is taken
 from the geomagnetic model at the current position, refreshed every `field_refresh_s`.
 
 A sample with a non-finite value (a sensor glitch, a NaN the driver passed on) is dropped and

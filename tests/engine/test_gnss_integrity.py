@@ -16,6 +16,7 @@ import pytest
 from scipy import stats
 
 import insfusion
+from insfusion.dataset import rows_of
 from insfusion.evaluation.errors import nav_errors
 from insfusion.params import KIND_GNSS_POSITION, STATUS_RESET, STATUS_USED
 from insfusion.sim import faults, simulate
@@ -107,7 +108,7 @@ def test_after_a_60_s_outage_the_error_is_within_its_sigma_and_the_first_fix_use
 
 def test_imu_records_written_twice_are_dropped_and_counted(highway):
     config, ds, clean = highway
-    short = dataclasses.replace(ds, imu=faults.rows_of(ds.imu, np.arange(20000), ds.imu.t_s.size))
+    short = dataclasses.replace(ds, imu=rows_of(ds.imu, np.arange(20000)))
     twice = faults.imu_repeats(short, np.random.default_rng(2), 0.001)
     assert twice.imu.t_s.size == 20020
     sol = insfusion.run(twice, config)
@@ -118,7 +119,7 @@ def test_imu_records_written_twice_are_dropped_and_counted(highway):
 
 def test_two_different_imu_samples_at_one_time_are_refused(highway):
     config, ds, _ = highway
-    imu = faults.rows_of(ds.imu, np.r_[np.arange(5000), 4999, np.arange(5000, 6000)], ds.imu.t_s.size)
+    imu = rows_of(ds.imu, np.r_[np.arange(5000), 4999, np.arange(5000, 6000)])
     imu.gyro_rad_s[5000] += 0.01
     with pytest.raises(insfusion.DatasetError, match=r"imu.t_s: sample 5000 \(t = .* s\) does not come after"):
         insfusion.run(dataclasses.replace(ds, imu=imu), config)

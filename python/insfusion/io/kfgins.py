@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from ..dataset import Dataset, GnssData, ImuData, InitialState, Trajectory, check_lat_lon, check_times
+from ..dataset_checks import MAX_TIME_S
 from ._common import (UTC, DatasetError, empty_imu, fmt_vec, gps_to_utc, rate_line, read_text,
                       utc_to_gps)
 
@@ -92,7 +93,6 @@ def _is_float(c: str) -> bool:
 
 # beyond these a time column holds a corrupt number (and no datetime the date): the limit of
 # dataset_checks for times, and the GPS weeks that fit in it
-MAX_TIME_S = 1e10
 MAX_GPS_WEEK = 16000
 
 

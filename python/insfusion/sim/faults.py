@@ -8,17 +8,8 @@ import math
 
 import numpy as np
 
-from ..dataset import Dataset
+from ..dataset import Dataset, rows_of
 from .earth import radii
-
-
-def rows_of(record, rows: np.ndarray, n: int):
-    """A copy of a dataclass of per-sample arrays (n rows), with the rows `rows` (indices)."""
-    fields = {f.name: getattr(record, f.name) for f in dataclasses.fields(record)}
-    for name, v in fields.items():
-        if isinstance(v, np.ndarray) and v.shape[:1] == (n,):
-            fields[name] = v[rows]
-    return type(record)(**fields)
 
 
 def gnss_moved(ds: Dataset, which: np.ndarray, d_ned_m) -> Dataset:
@@ -51,7 +42,7 @@ def gnss_outage(ds: Dataset, t0_s: float, t1_s: float) -> Dataset:
     """No fixes in [t0_s, t1_s) after the first IMU sample."""
     m = ds.gnss.t_s.size
     keep = np.setdiff1d(np.arange(m), gnss_fixes_between(ds, t0_s, t1_s))
-    return dataclasses.replace(ds, gnss=rows_of(ds.gnss, keep, m))
+    return dataclasses.replace(ds, gnss=rows_of(ds.gnss, keep))
 
 
 def imu_dropouts(ds: Dataset, rng: np.random.Generator, fraction: float, burst: tuple[int, int] = (2, 7)) -> Dataset:
@@ -62,11 +53,11 @@ def imu_dropouts(ds: Dataset, rng: np.random.Generator, fraction: float, burst: 
     while np.count_nonzero(~keep) < fraction * n:
         k, w = int(rng.integers(1000, n - 10)), int(rng.integers(burst[0], burst[1] + 1))
         keep[k:k + w] = False
-    return dataclasses.replace(ds, imu=rows_of(ds.imu, np.flatnonzero(keep), n))
+    return dataclasses.replace(ds, imu=rows_of(ds.imu, keep))
 
 
 def imu_repeats(ds: Dataset, rng: np.random.Generator, fraction: float) -> Dataset:
     """`fraction` of the IMU samples written twice (same time, same values), as a logger might."""
     n = ds.imu.t_s.size
     extra = rng.choice(np.arange(1, n), size=int(fraction * n), replace=False)
-    return dataclasses.replace(ds, imu=rows_of(ds.imu, np.sort(np.concatenate([np.arange(n), extra])), n))
+    return dataclasses.replace(ds, imu=rows_of(ds.imu, np.sort(np.concatenate([np.arange(n), extra]))))
