@@ -55,7 +55,7 @@ def cmd_run(args) -> int:
     options = {}
     if args.mounting_rpy_deg is not None:
         options["mounting_rpy_deg"] = tuple(args.mounting_rpy_deg)
-    ds = load(args.input, **options)
+    ds = load(args.input, read_truth=False, **options)
     config, config_note = _run_config(args, ds)
     if args.noise_from_data:
         import dataclasses

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .numbers_csv import read_numbers, write_numbers
 from .toml_file import read_text, read_toml
 
 
@@ -155,43 +156,28 @@ INITIAL_KEYS = {"lat_deg", "lon_deg", "height_m", "vel_n_m_s", "vel_e_m_s", "vel
 INITIAL_STD_KEYS = {"std_position_m", "std_velocity_m_s", "std_roll_pitch_deg", "std_yaw_deg"}
 
 
-def _read_numbers_fast(lines: list[str], n_columns: int) -> np.ndarray | None:
-    """All cells as floats (empty cells as NaN) in one vectorized pass, or None when any line is
-    malformed; the caller then re-reads line by line to name the first bad cell."""
-    if not lines:
-        return np.empty((0, n_columns))
-    text = "\n".join(lines).replace(",,", ",nan,").replace(",,", ",nan,")
-    text = "\n".join(("nan" + ln if ln.startswith(",") else ln) + ("nan" if ln.endswith(",") else "")
-                     for ln in text.split("\n"))
-    try:
-        data = np.loadtxt(text.splitlines(), delimiter=",", ndmin=2, dtype=float)
-    except ValueError:
-        return None
-    return data if data.shape == (len(lines), n_columns) else None
-
-
 def read_csv_columns(path: Path, required: list[str], optional: list[str] = ()) -> dict[str, np.ndarray]:
     """Read a headed CSV of numbers; returns the required and the present optional columns.
 
     Errors name the file, the line and the column. Empty cells (and nan) read as NaN only in
     optional columns; required columns must hold finite numbers, and no column an infinity."""
     expected = f"a CSV of numbers with a header line {', '.join(required)}"
-    lines = read_text(path, DatasetError, expected).splitlines()
-    if not lines:
+    text = read_text(path, DatasetError, expected)
+    if not text.strip():
         raise DatasetError(f"{path}: empty file, expected a header line with columns "
                            f"{', '.join(required)}")
-    header = [c.strip() for c in lines[0].split(",")]
+    header = [c.strip() for c in text.partition("\n")[0].rstrip("\r").split(",")]
     missing = [c for c in required if c not in header]
     if missing:
         raise DatasetError(f"{path}: line 1: missing column(s) {', '.join(missing)}; "
                            f"the header has {', '.join(header)}")
     wanted = list(required) + [c for c in optional if c in header]
     index = [header.index(c) for c in wanted]
-    fast = _read_numbers_fast(lines[1:], len(header))
+    fast = read_numbers(path, text, len(header))
     if (fast is not None and np.all(np.isfinite(fast[:, [header.index(c) for c in required]]))
             and not np.any(np.isinf(fast[:, index]))):
         return {col: fast[:, k].copy() for col, k in zip(wanted, index)}
-    rows = lines[1:]
+    rows = text.splitlines()[1:]
     data = np.empty((len(rows), len(wanted)))
     for i, line in enumerate(rows):
         cells = line.split(",")
@@ -199,18 +185,18 @@ def read_csv_columns(path: Path, required: list[str], optional: list[str] = ()) 
             raise DatasetError(f"{path}: line {i + 2}: expected {len(header)} values, "
                                f"found {len(cells)}")
         for j, (col, k) in enumerate(zip(wanted, index)):
-            text = cells[k].strip()
-            if text == "" and col not in required:
+            cell = cells[k].strip()
+            if cell == "" and col not in required:
                 data[i, j] = math.nan
                 continue
             try:
-                value = float(text)
+                value = float(cell)
             except ValueError:
                 raise DatasetError(f"{path}: line {i + 2}, column {col}: expected a number, "
-                                   f"got {text!r}") from None
+                                   f"got {cell!r}") from None
             if math.isinf(value) or (math.isnan(value) and col in required):
                 raise DatasetError(f"{path}: line {i + 2}, column {col}: expected a finite "
-                                   f"number, got {text!r}")
+                                   f"number, got {cell!r}")
             data[i, j] = value
     return {col: data[:, j].copy() for j, col in enumerate(wanted)}
 
@@ -250,12 +236,6 @@ def _column_group(path: Path, c: dict[str, np.ndarray], columns: list[str], m: i
         raise DatasetError(f"{path}: line 1: missing column(s) {', '.join(missing)}; with "
                            f"{', '.join(present)} the file needs all of {', '.join(columns)}")
     return np.column_stack([c[k] for k in columns])
-
-
-def _write_csv(path: Path, columns: list[str], data: np.ndarray) -> None:
-    with open(path, "w", encoding="utf-8") as out:
-        out.write(",".join(columns) + "\n")
-        np.savetxt(out, data, delimiter=",", fmt="%.17g")
 
 
 def _trajectory_from_columns(c: dict[str, np.ndarray]) -> Trajectory:
@@ -356,8 +336,9 @@ def _read_meta(path: Path) -> tuple[dt.datetime, np.ndarray, bool, InitialState 
     return start, lever_b, mag_calibrated, initial
 
 
-def read_dataset(folder: str | Path) -> Dataset:
-    """Read a dataset folder (DESIGN.md §5)."""
+def read_dataset(folder: str | Path, read_truth: bool = True) -> Dataset:
+    """Read a dataset folder (DESIGN.md §5); without truth.csv when not read_truth (a run does
+    not need it)."""
     folder = Path(folder)
     if not folder.is_dir():
         raise DatasetError(f"{folder}: not a dataset folder (expected imu.csv and dataset.toml in it)")
@@ -392,7 +373,7 @@ def read_dataset(folder: str | Path) -> Dataset:
         check_times(path, c["t_s"])
         mag = MagData(t_s=c["t_s"], field_b_T=np.column_stack([c[k] for k in MAG_FILE_COLUMNS[1:]]) * 1e-6,
                       calibrated=mag_calibrated)
-    if (folder / "truth.csv").exists():
+    if read_truth and (folder / "truth.csv").exists():
         truth = read_trajectory(folder / "truth.csv")
     return Dataset(imu=imu, start_time_utc=start, gnss=gnss, mag=mag, truth=truth,
                    lever_arm_b_m=lever_b, initial=initial, source=str(folder))
@@ -420,7 +401,7 @@ def write_dataset(ds: Dataset, folder: str | Path) -> Path:
         if flags is not None:
             imu_columns.append(name)
             imu_parts.append(np.asarray(flags, bool) @ AXIS_BITS)
-    _write_csv(folder / "imu.csv", imu_columns, np.column_stack(imu_parts))
+    write_numbers(folder / "imu.csv", imu_columns, imu_parts)
     if ds.gnss is not None:
         g = ds.gnss
         columns = list(GNSS_POSITION_COLUMNS)
@@ -434,12 +415,11 @@ def write_dataset(ds: Dataset, folder: str | Path) -> Path:
         if np.isfinite(g.std_vel_m_s).any():
             columns.append(GNSS_STD_VEL_COLUMN)
             parts.append(g.std_vel_m_s)
-        _write_csv(folder / "gnss.csv", columns, np.column_stack(parts))
+        write_numbers(folder / "gnss.csv", columns, parts)
     if ds.mag is not None:
-        _write_csv(folder / "mag.csv", MAG_FILE_COLUMNS,
-                   np.column_stack([ds.mag.t_s, ds.mag.field_b_T * 1e6]))
+        write_numbers(folder / "mag.csv", MAG_FILE_COLUMNS, [ds.mag.t_s, ds.mag.field_b_T * 1e6])
     if ds.truth is not None:
-        _write_csv(folder / "truth.csv", TRAJECTORY_COLUMNS, trajectory_table(ds.truth))
+        write_numbers(folder / "truth.csv", TRAJECTORY_COLUMNS, [trajectory_table(ds.truth)])
     lines = ["[dataset]",
              f'start_time_utc = "{ds.start_time_utc.astimezone(dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%fZ")}"',
              "gnss_lever_arm_m = [" + ", ".join(repr(float(v)) for v in ds.lever_arm_b_m) + "]"]

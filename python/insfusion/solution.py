@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from .dataset import TRAJECTORY_COLUMNS, Trajectory, read_csv_columns, trajectory_table
+from .numbers_csv import write_numbers
 from .params import INNOVATION_COLUMNS
 
 STD_COLUMNS = ["std_" + c for c in TRAJECTORY_COLUMNS[1:]]
@@ -32,14 +33,15 @@ def euler_covariance(euler_rad: np.ndarray, P_att: np.ndarray) -> np.ndarray:
     """Covariance of (roll, pitch, yaw) from that of phi (n-frame), (N, 3, 3) each.
 
     C_hat = exp(-[phi x]) C and C(e + de) C(e)^T = I + [(E de) x] with E = [Rz Ry e1, Rz e2, e3]
-    give de = -E^-1 phi, so cov(de) = E^-1 P_att E^-T."""
+    (columns: the roll, pitch and yaw axes in NED) give de = -E^-1 phi, so
+    cov(de) = E^-1 P_att E^-T, where (solving E de = v row by row)
+    E^-1 = [[cy/cp, sy/cp, 0], [-sy, cy, 0], [cy tp, sy tp, 1]]."""
     _, pitch, yaw = euler_rad.T
-    cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
-    E = np.zeros((euler_rad.shape[0], 3, 3))
-    E[:, 0, 0], E[:, 1, 0], E[:, 2, 0] = cy * cp, sy * cp, -sp      # roll axis in NED
-    E[:, 0, 1], E[:, 1, 1] = -sy, cy                               # pitch axis in NED
-    E[:, 2, 2] = 1.0                                               # yaw axis in NED
-    Einv = np.linalg.inv(E)
+    cy, sy, cp, tp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.tan(pitch)
+    Einv = np.zeros((euler_rad.shape[0], 3, 3))
+    Einv[:, 0, 0], Einv[:, 0, 1] = cy / cp, sy / cp
+    Einv[:, 1, 0], Einv[:, 1, 1] = -sy, cy
+    Einv[:, 2, 0], Einv[:, 2, 1], Einv[:, 2, 2] = cy * tp, sy * tp, 1.0
     return Einv @ P_att @ np.transpose(Einv, (0, 2, 1))
 
 
@@ -89,9 +91,9 @@ class Solution:
 
     def table(self) -> np.ndarray:
         """The solution.csv columns (self.columns()), in their on-disk units."""
-        from .reference.earth import radii
+        from .evaluation.errors import radii
         traj = self.trajectory
-        M, N = np.vectorize(radii)(traj.lat_rad)
+        M, N = radii(traj.lat_rad)
         std_lat_deg = np.degrees(self.std_ned_m[:, 0] / (M + traj.height_m))
         std_lon_deg = np.degrees(self.std_ned_m[:, 1] / ((N + traj.height_m) * np.cos(traj.lat_rad)))
         return np.column_stack([
@@ -106,18 +108,15 @@ class Solution:
         """Write the solution.csv columns (self.columns()) to path."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        with open(path, "w", encoding="utf-8") as out:
-            out.write(",".join(self.columns()) + "\n")
-            np.savetxt(out, self.table(), delimiter=",", fmt="%.12g")
-        return path
+        return write_numbers(path, self.columns(), [self.table()])
 
     def write(self, folder: str | Path) -> Path:
         """Write solution.csv, innovations.csv and summary.txt into folder."""
         folder = Path(folder)
         self.write_table(folder / "solution.csv")
-        with open(folder / "innovations.csv", "w", encoding="utf-8") as out:
-            out.write(",".join(INNOVATION_COLUMNS) + "\n")
-            np.savetxt(out, self.innovations, delimiter=",", fmt="%.12g")
+        inn = self.innovations
+        write_numbers(folder / "innovations.csv", list(INNOVATION_COLUMNS),
+                      [inn[:, 0], inn[:, 1:3].astype(np.int64), inn[:, 3:]])
         (folder / "summary.txt").write_text("\n".join(self.notes) + "\n", encoding="utf-8")
         return folder / "solution.csv"
 

@@ -130,12 +130,14 @@ def _call(reader, where: str, *args, **options):
 
 
 def load(path: str | Path, *, format: str | None = None, nmea: str | Path | None = None,
-         **options) -> Dataset:
+         read_truth: bool = True, **options) -> Dataset:
     """Read any supported input into a Dataset, detecting the format unless `format` is given.
 
     options go to the format's reader (e.g. mounting_rpy_deg for a ROS bag, gps_week for
     KF-GINS); an option the reader does not take is an error. nmea: a file of NMEA sentences
-    whose fixes replace the dataset's GNSS (placed by their UTC times)."""
+    whose fixes replace the dataset's GNSS (placed by their UTC times). read_truth=False skips
+    a truth that comes beside the data (a dataset's truth.csv, a KF-GINS .nav found beside the
+    IMU file or named by truthpath), which a run does not need."""
     p = Path(path)
     fmt = format or detect_format(p)
     if fmt not in FORMATS:
@@ -143,7 +145,7 @@ def load(path: str | Path, *, format: str | None = None, nmea: str | Path | None
     if fmt == "dataset":
         if options:
             raise DatasetError(f"{p}: a dataset folder takes no options (got {', '.join(sorted(options))})")
-        ds = read_dataset(p)
+        ds = read_dataset(p, read_truth)
     elif fmt == "px4":
         from .px4 import read_px4
         ds = _call(read_px4, str(p), p, **options)
@@ -161,13 +163,13 @@ def load(path: str | Path, *, format: str | None = None, nmea: str | Path | None
         if p.is_dir():
             cfg = _kfgins_config_in(p)
             if cfg is not None:
-                ds = _call(read_kfgins, str(p), config=cfg, **options)
+                ds = _call(read_kfgins, str(p), config=cfg, read_truth=read_truth, **options)
             else:
                 files = _kfgins_files_in(p)
                 ds = _call(read_kfgins, str(p), imu=files.get("imu"), gnss=files.get("gnss"),
-                           truth=files.get("nav"), **options)
+                           truth=files.get("nav") if read_truth else None, **options)
         elif p.suffix.lower() in (".yaml", ".yml"):
-            ds = _call(read_kfgins, str(p), config=p, **options)
+            ds = _call(read_kfgins, str(p), config=p, read_truth=read_truth, **options)
         else:
             kind = classify_kfgins_text(p)
             key = {"imu": "imu", "gnss": "gnss", "nav": "truth"}[kind]
@@ -177,7 +179,7 @@ def load(path: str | Path, *, format: str | None = None, nmea: str | Path | None
                 sib = _kfgins_files_in(p.parent)
                 if "gnss" in sib and "gnss" not in options:
                     extra["gnss"] = sib["gnss"]
-                if "nav" in sib and "truth" not in options:
+                if "nav" in sib and "truth" not in options and read_truth:
                     extra["truth"] = sib["nav"]
             args = {key: p, **extra, **options}
             ds = _call(read_kfgins, str(p), **args)

@@ -341,8 +341,9 @@ def read_kfgins(imu: str | Path | None = None, gnss: str | Path | None = None,
                 truth: str | Path | None = None, *, config: str | Path | None = None,
                 gps_week: int | None = None, start_time_utc: dt.datetime | None = None,
                 lever_arm_b_m=None, gnss_layout: str = "auto", max_dt_s: float = 0.1,
-                crop_to_config: bool = True) -> Dataset:
-    """Read KF-GINS files (any of IMU, GNSS, .nav truth; or a configuration naming them)."""
+                crop_to_config: bool = True, read_truth: bool = True) -> Dataset:
+    """Read KF-GINS files (any of IMU, GNSS, .nav truth; or a configuration naming them; its
+    truthpath only when read_truth)."""
     notes: list[str] = []
     initial = None
     window = None
@@ -353,7 +354,7 @@ def read_kfgins(imu: str | Path | None = None, gnss: str | Path | None = None,
         imu = imu or _cfg_file(cfg_path, cfg, "imupath")
         if gnss is None:
             gnss = _cfg_file(cfg_path, cfg, "gnsspath")
-        if truth is None:       # truthpath: insfusion's addition; KF-GINS ignores it
+        if truth is None and read_truth:   # truthpath: insfusion's addition; KF-GINS ignores it
             truth = _cfg_file(cfg_path, cfg, "truthpath")
         if lever_arm_b_m is None and cfg.get("antlever") is not None:
             lever_arm_b_m = _cfg_vec(cfg_path, cfg, "antlever")
