@@ -69,6 +69,7 @@ FilterParams params_from_py(const py::handle& obj) {
   p.gnss_reset_after_s = get_number(obj, "gnss_reset_after_s");
   p.lever_arm_b_m = get_vec3(obj, "lever_arm_b_m");
   p.second_order_phi = get_bool(obj, "second_order_phi");
+  p.covariance_interval_s = get_number(obj, "covariance_interval_s");
   p.time_tolerance_s = get_number(obj, "time_tolerance_s");
   const std::pair<const char*, double> positive[] = {
       {"imu_rate_hz", p.noise.imu_rate_hz},          {"gyro_markov_time_s", p.noise.gyro_markov_time_s},
@@ -83,7 +84,7 @@ FilterParams params_from_py(const py::handle& obj) {
       {"mag_bias_sigma_T", p.mag.errors.bias_sigma_T}, {"mag_dip_gate_rad", p.mag.dip_gate_rad},
       {"mag_heading_nis_gate", p.mag.heading_nis_gate}, {"mag_learned_fraction", p.mag.learned_fraction},
       {"gnss_pos_nis_gate", p.gnss_pos_nis_gate},     {"gnss_vel_nis_gate", p.gnss_vel_nis_gate},
-      {"gnss_reset_after_s", p.gnss_reset_after_s}};
+      {"gnss_reset_after_s", p.gnss_reset_after_s}, {"covariance_interval_s", p.covariance_interval_s}};
   for (const auto& [name, value] : non_negative)
     if (!(value >= 0.0) || !std::isfinite(value))
       throw py::value_error(std::string("field '") + name + "': expected a number >= 0");

@@ -24,7 +24,7 @@ void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 
 using namespace insfusion;
 
-static void run_counting_allocations(const LayoutFlags& layout) {
+static void run_counting_allocations(const LayoutFlags& layout, double covariance_interval_s = 0.0) {
   const int n = 3000;
   std::vector<double> imu(n * kImuCols), gnss, mag;
   for (int k = 0; k < n; ++k) {
@@ -47,6 +47,7 @@ static void run_counting_allocations(const LayoutFlags& layout) {
   params.noise.accel_white_m_s2 = 0.05;
   params.layout = layout;
   params.mag.fusion = MagFusion::kAuto;
+  params.covariance_interval_s = covariance_interval_s;
   const int n_states = state_size(layout);
   init.P0 = CovarianceMatrix::Identity(n_states, n_states);
   BatchInputs in{imu.data(), std::size_t(n), gnss.data(), gnss.size() / kGnssCols, mag.data(), mag.size() / kMagCols};
@@ -57,7 +58,15 @@ static void run_counting_allocations(const LayoutFlags& layout) {
   g_counting = true;
   run_batch(params, init, in, out);
   g_counting = false;
-  CHECK(out.n_innovations == 2 * in.n_gnss + in.n_mag);
+  // one record per magnetometer sample, or per interval's mean (§8c: an interval of 10 samples,
+  // restarted at each GNSS fix)
+  const long mag_records = long(out.n_innovations) - 2 * long(in.n_gnss);
+  if (covariance_interval_s > 0.0) {
+    CHECK(mag_records <= n / 10);
+    CHECK(mag_records >= n / 11);
+  } else {
+    CHECK(mag_records == long(in.n_mag));
+  }
   // The Navigator itself lives on the stack inside run_batch: nothing at all is allocated.
   CHECK(g_allocations.load() == 0);
 }
@@ -65,4 +74,5 @@ static void run_counting_allocations(const LayoutFlags& layout) {
 TEST_CASE("run_batch makes no heap allocation") {
   SUBCASE("15 states") { run_counting_allocations(LayoutFlags{}); }
   SUBCASE("27 states, magnetometer in auto mode") { run_counting_allocations(LayoutFlags{true, true, true}); }
+  SUBCASE("27 states, covariance interval of 0.1 s (§8c)") { run_counting_allocations(LayoutFlags{true, true, true}, 0.1); }
 }

@@ -7,7 +7,7 @@ Solution with notes on what each sensor contributed.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -101,7 +101,13 @@ def run(ds: Dataset, config: Config | None = None, engine: str = "cpp", smooth: 
     or with smooth=True the pair (filtered, smoothed): the smoothed Solution has the filter's rows
     from the fixed-interval smoother (docs/algorithm.md §10) and shares its innovations."""
     config = config or Config.preset("paper")
+    interval_note = []
+    if smooth and config.filter.covariance_interval_s > 0:   # the smoother needs P at every step (§8c)
+        interval_note = [f"smoothing: the covariance propagated at every IMU step ([filter] covariance_interval_s = "
+                         f"{config.filter.covariance_interval_s:g} applies to runs without the smoother)"]
+        config = config.replace(filter=replace(config.filter, covariance_interval_s=0.0))
     inputs = prepare(ds, config, engine)
+    inputs.notes.extend(interval_note)
     out = run_engine(inputs, engine, smooth)
     consider_unestimated_errors(out, config, inputs.gnss)
     notes = list(ds.notes) + inputs.notes + summarize_updates(out["innovations"])
@@ -113,6 +119,9 @@ def run(ds: Dataset, config: Config | None = None, engine: str = "cpp", smooth: 
         notes.append(f"GNSS: the Gauss-Markov part of its error ({np.sqrt(considered[0]):.2f} m N/E, "
                      f"{np.sqrt(considered[2]):.2f} m D, 1-sigma) cannot be estimated by the filter and "
                      "is included in the reported position 1-sigma")
+    if config.filter.covariance_interval_s > 0:
+        notes.append(f"covariance propagated once per {config.filter.covariance_interval_s:g} s, and the magnetometer "
+                     "fused as the mean of each interval's samples (one record each; docs/algorithm.md §8c)")
     if ds.mag is not None and not config.filter.use_mag:
         notes.append("magnetometer present but not used (filter.use_mag = false)")
     if ds.mag is None:

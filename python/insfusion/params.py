@@ -47,6 +47,7 @@ class FilterParams:
     gnss_reset_after_s: float = 0.0        # reset to the fix after this long of rejections, 0 = never (§8a)
     lever_arm_b_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
     second_order_phi: bool = False
+    covariance_interval_s: float = 0.0     # P propagated and magnetometer means fused once per interval, 0 = every step (§8c)
     time_tolerance_s: float = 1e-6
     use_mag: bool = True
     # State layout (docs/algorithm.md §0.1): the optional blocks

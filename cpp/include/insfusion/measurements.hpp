@@ -34,6 +34,7 @@ struct MagSample {
   double t_s = 0.0;
   Vec3 field_b_T = Vec3::Zero();
   Vec3 model_n_T = Vec3::Zero();
+  double white_scale = 1.0;   // its white noise in units of mag.white_T (a mean of n samples: 1/sqrt(n), §8c)
 };
 
 template <class L>

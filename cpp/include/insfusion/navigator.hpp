@@ -12,6 +12,7 @@
 #include <Eigen/Eigenvalues>
 
 #include "insfusion/covariance_health.hpp"
+#include "insfusion/covariance_interval.hpp"
 #include "insfusion/error_model.hpp"
 #include "insfusion/feedback.hpp"
 #include "insfusion/kalman.hpp"
@@ -32,6 +33,7 @@ struct FilterParams {
   double gnss_reset_after_s = 0.0;  // reset a GNSS block to the fix after this long of rejections, 0 = never (§8a)
   Vec3 lever_arm_b_m = Vec3::Zero();
   bool second_order_phi = false;
+  double covariance_interval_s = 0.0;  // P propagated, magnetometer means fused, once per interval; 0 = every step (§8c)
   double time_tolerance_s = 1e-6;
 };
 
@@ -100,7 +102,12 @@ class Navigator {
   /// How often the covariance was found indefinite and repaired (§8b).
   int covariance_repairs() const { return covariance_repairs_; }
   /// Record what the smoother needs into tape from now on (§10); nullptr stops. Not owned.
-  void set_tape(SmootherTape<L>* tape) { tape_ = tape; }
+  /// The smoother needs P at every step: refused with a covariance interval (§8c).
+  void set_tape(SmootherTape<L>* tape) {
+    if (tape && deferring())
+      throw std::invalid_argument("the smoother needs the covariance at every IMU step: covariance_interval_s must be 0");
+    tape_ = tape;
+  }
 
  private:
   struct Pending {
@@ -126,6 +133,12 @@ class Navigator {
   void propagate(const Vec3& dtheta_raw_b, const Vec3& dvel_raw_b, double var_att, double var_vel, double dt);
 
   void apply(const Pending& p);
+
+  /// §8c: whether P and the magnetometer are deferred to the end of an interval.
+  bool deferring() const { return params_.covariance_interval_s > 0.0; }
+
+  /// §8c: P brought up to the state time, then the mean of the magnetometer samples since the last one fused.
+  void catch_up();
 
   /// A magnetometer sample (§5a): compensate, check, choose the block, update.
   void apply_mag(const MagSample& s);
@@ -202,6 +215,7 @@ class Navigator {
   ImuIncrement prev_;
   Vec3 omega_ib_b_ = Vec3::Zero();
   MagFusionState mag_state_;
+  DeferredSums deferred_;
   double pos_rejected_since_s_ = NAN;
   double vel_rejected_since_s_ = NAN;
   int covariance_repairs_ = 0;
@@ -241,6 +255,8 @@ void Navigator<L>::reset(const InitialState& init) {
   omega_ib_b_.setZero();
   mag_state_ = MagFusionState{};
   mag_state_.t_prev_s = init.t_s;
+  deferred_ = DeferredSums{};
+  deferred_.t_P_s = init.t_s;
   pos_rejected_since_s_ = vel_rejected_since_s_ = NAN;
   covariance_repairs_ = 0;
   queue_size_ = 0;
@@ -288,6 +304,7 @@ void Navigator<L>::push_imu(double t_k, const Vec3& dtheta_raw_b, const Vec3& dv
   }
   if (t_k - t_s_ > tol) propagate(dtheta_rem, dvel_rem, var_att_rem, var_vel_rem, t_k - t_s_);
   t_s_ = t_k;
+  if (deferring() && t_s_ - deferred_.t_P_s >= params_.covariance_interval_s - tol) catch_up();
   check_health(false);
 }
 
@@ -354,6 +371,11 @@ void Navigator<L>::propagate(const Vec3& dtheta_raw_b, const Vec3& dvel_raw_b, d
   if (tape_) tape_->open(nav_, est_, P_);
   mechanize(nav_, cur, prev_, dt);
   omega_ib_b_ = cur.dtheta_b / dt;
+  prev_ = cur;
+  if (deferring()) {  // P waits for the end of the interval (§8c)
+    deferred_.add_step(cur.dtheta_b, cur.dvel_b, var_att, var_vel);
+    return;
+  }
   const Vec3 f_b = cur.dvel_b / dt;
   error_model_jacobians<L>(nav_, f_b, omega_ib_b_, params_.noise, params_.mag.errors, F_, G_);
   // P = Phi P Phi^T + Qd (§4), computed in the cheapest equivalent form.
@@ -368,11 +390,15 @@ void Navigator<L>::propagate(const Vec3& dtheta_raw_b, const Vec3& dvel_raw_b, d
     kalman_predict_first_order<L::kSize, kBaseStates, L::kHasScaleFactors ? 6 : 0>(P_, F_, dt, Q);
     if (tape_) tape_->set_transition(transition_matrix(F_, dt, false), P_);
   }
-  prev_ = cur;
 }
 
 template <class L>
 void Navigator<L>::apply(const Pending& p) {
+  if (deferring() && !p.is_gnss) {  // summed, fused as a mean at the end of the interval (§8c)
+    deferred_.add_mag(nav_.q_nb, est_.mag_bias_T, p.mag);
+    return;
+  }
+  if (deferring()) catch_up();
   if (p.is_gnss) {
     apply_gnss_block(p.t_s, MeasurementKind::kGnssPosition, L::kPos,
                      gnss_position_block<L>(nav_, params_.lever_arm_b_m, p.gnss), params_.gnss_pos_nis_gate,
@@ -385,6 +411,13 @@ void Navigator<L>::apply(const Pending& p) {
   } else {
     apply_mag(p.mag);
   }
+}
+
+template <class L>
+void Navigator<L>::catch_up() {
+  propagate_over_interval<L>(P_, F_, G_, qc_, nav_, params_.noise, params_.mag.errors, deferred_, t_s_,
+                             params_.time_tolerance_s);
+  if (deferred_.mag_count > 0) apply_mag(deferred_.take_mag_mean(t_s_, nav_.q_nb, est_.mag_bias_T));
 }
 
 template <class L>
@@ -431,7 +464,8 @@ void Navigator<L>::apply_mag(const MagSample& s) {
   const UpdateStatus checks = !magnitude_ok ? UpdateStatus::kGatedMagnitude
                               : !dip_ok     ? UpdateStatus::kGatedDip
                                             : UpdateStatus::kUsed;
-  const auto vector = magnetometer_block<L>(nav_, m_used_b, m_n_hat, mp.white_T);
+  const double white = s.white_scale * mp.white_T;
+  const auto vector = magnetometer_block<L>(nav_, m_used_b, m_n_hat, white);
   if (mp.fusion == MagFusion::kAuto && checks == UpdateStatus::kUsed)
     update_auto_mode(mag_state_, s.t_s, innovation_stats(P_, vector).nis, mp);
   if (!mag_heading_mode()) {
@@ -440,7 +474,7 @@ void Navigator<L>::apply_mag(const MagSample& s) {
   }
   const StateVec tilt_held = heading_gain_mask<L>();
   apply_block(s.t_s, MeasurementKind::kMagHeading,
-              magnetometer_heading_block<L>(nav_, m_used_b, m_n_hat, mp.white_T, mp.errors.field_sigma_T),
+              magnetometer_heading_block<L>(nav_, m_used_b, m_n_hat, white, mp.errors.field_sigma_T),
               mp.heading_nis_gate, checks, mp.heading_holds_tilt ? &tilt_held : nullptr);
   // In heading mode the magnetometer blocks go on learning from the field strength (§5a).
   if constexpr (L::kHasMagBias || L::kHasFieldError) apply_magnitude(s, checks);
@@ -450,7 +484,7 @@ template <class L>
 void Navigator<L>::learn_hard_iron(const MagSample& s, const Vec3& m_used_b, const Vec3& m_n_hat, bool magnitude_ok) {
   if constexpr (L::kHasMagBias) {
     constexpr int b = at<L::kMagBias>();
-    const double white = params_.mag.white_T;
+    const double white = s.white_scale * params_.mag.white_T;
     const auto m = magnetometer_magnitude_block<L>(m_used_b, m_n_hat, white, P_);
     const InnovationStats<1> st = innovation_stats(P_, m);
     add_record(s.t_s, MeasurementKind::kMagMagnitude, magnitude_ok ? UpdateStatus::kUsed : UpdateStatus::kGatedMagnitude,
@@ -479,7 +513,8 @@ void Navigator<L>::apply_magnitude(const MagSample& s, UpdateStatus checks) {
   const Vec3 m_used_b = s.field_b_T - est_.mag_bias_T;
   const Vec3 m_n_hat = s.model_n_T + est_.field_error_T;
   apply_block(s.t_s, MeasurementKind::kMagMagnitude,
-              magnetometer_magnitude_block<L>(m_used_b, m_n_hat, params_.mag.white_T, P_), params_.mag.heading_nis_gate,
+              magnetometer_magnitude_block<L>(m_used_b, m_n_hat, s.white_scale * params_.mag.white_T, P_),
+              params_.mag.heading_nis_gate,
               checks);
 }
 
