@@ -724,6 +724,14 @@ LAYOUT_VARIANTS = {
                "mag_fusion": MAG_FUSION_AUTO, "gyro_scale_sigma": 1e-3, "accel_scale_sigma": 2e-3, **_MAG_CHECKS},
 }
 VARIANTS.update(LAYOUT_VARIANTS)
+# The covariance interval (§8c), with the 15 states and gates, and with the magnetometer blocks
+# learning the hard iron; the scenario starts with 5.7 deg of yaw 1-sigma, so its first
+# magnetometer samples are fused one by one and the later ones as interval means.
+INTERVAL_VARIANTS = {
+    "covariance_interval": {"covariance_interval_s": 0.1, **VARIANTS["nis_gates"]},
+    "covariance_interval_learning": {**LAYOUT_VARIANTS["mag_blocks_learning"], "covariance_interval_s": 0.1},
+}
+VARIANTS.update(INTERVAL_VARIANTS)
 # GNSS recovery (§8a): the gates of "nis_gates", a 3 s reset time, and faults in the fixes
 # (_gnss_faults) that only a reset gets past.
 VARIANTS["gnss_reset"] = {**VARIANTS["nis_gates"], "gnss_reset_after_s": 3.0}
@@ -770,7 +778,7 @@ def _variant_args(scenario, name):
     init = scenario["init"]
     layout = layout_of(params)
     if layout.n > 15:
-        init = _initial_for_layout(init, layout, learning=name == "mag_blocks_learning")
+        init = _initial_for_layout(init, layout, learning=name.endswith("learning"))
     gnss = _gnss_faults(scenario["gnss"], scenario["imu"][0, 0]) if name == "gnss_reset" else scenario["gnss"]
     args = (params, init, scenario["imu"], gnss, scenario["mag"])
     keyword = INPUT_VARIANTS.get(name)
@@ -796,7 +804,8 @@ def runs(request, scenario, _run_cache):
     return _run(scenario, _run_cache, request.param)
 
 
-STATE_15_VARIANTS = [v for v in list(VARIANTS) + list(INPUT_VARIANTS) if v not in LAYOUT_VARIANTS and v != "gnss_reset"]
+STATE_15_VARIANTS = [v for v in list(VARIANTS) + list(INPUT_VARIANTS)
+                     if v not in LAYOUT_VARIANTS and v not in INTERVAL_VARIANTS and v != "gnss_reset"]
 
 
 def _ned_m(nav_a, nav_b):
@@ -999,6 +1008,28 @@ def test_run_layout_variants_exercise_their_rules(variant, scenario, _run_cache)
         assert r["extra"].shape[1] == 6 and np.abs(r["extra"][-1] - r["extra"][0]).max() > 0
     # every optional block moved away from its initial estimate: the comparison is not vacuous
     assert np.all(np.abs(r["extra"][-1] - r["extra"][0]).reshape(-1, 3).max(axis=1) > 0)
+
+
+@pytest.mark.parametrize("variant", list(INTERVAL_VARIANTS))
+def test_run_interval_variants_exercise_their_rules(variant, scenario, _run_cache):
+    """§8c on the reference (C++ equal above): single samples while the attitude is not known
+    to 1 deg, then one mean per 0.1 s interval; and the result is not the per-step filter's."""
+    name, params, c, r = _run(scenario, _run_cache, variant)
+    rec = r["innovations"]
+    t = scenario["imu"][:, 0]
+    is_mag = np.isin(rec[:, 1], [KIND_MAG, KIND_MAG_HEADING, KIND_MAG_MAGNITUDE]) & (rec[:, 2] != STATUS_STALE)
+    mag_t = np.unique(rec[is_mag, 0])
+    samples = np.sum((scenario["mag"][:, 0] >= t[0]) & (scenario["mag"][:, 0] <= t[-1] + params.time_tolerance_s))
+    assert mag_t.size < 0.5 * samples
+    gaps = np.diff(mag_t)
+    assert np.sum(gaps < 0.05) >= 10, "no single samples at the start"
+    assert np.sum(np.abs(gaps - 0.1) < 0.011) >= 0.25 * (t[-1] - t[0]) / 0.1, "too few interval means"
+    assert np.all(gaps[:10] < 0.015), "the first samples are not fused one by one"
+    assert abs(np.median(gaps[-50:]) - 0.1) < 0.011, "the last ones are not interval means"
+    per_step = _variant_args(scenario, name)
+    per_step_params = dataclasses.replace(per_step[0], covariance_interval_s=0.0)
+    plain = ref_run_batch(per_step_params, *per_step[1][1:], **per_step[2])
+    assert not np.allclose(plain["std"][-1], r["std"][-1], rtol=1e-6)
 
 
 def test_run_second_order_phi_changes_the_result(scenario):

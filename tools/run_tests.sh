@@ -6,4 +6,4 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 INSFUSION_WITH_TESTS=1 bash tools/install.sh
 ctest --test-dir build/wheel --output-on-failure
-.venv/bin/python -m pytest -q -rs tests
+.venv/bin/python -m pytest -q -rs -n auto tests   # one worker per core (pytest-xdist)

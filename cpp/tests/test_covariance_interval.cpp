@@ -21,7 +21,8 @@ InitialState start(const Mat3& C_nb) {
   init.nav.height_m = kHeight;
   init.nav.q_nb = Quat(C_nb);
   typename L::Vec sig = L::Vec::Constant(1e-6);   // the magnetometer blocks: 1 uT, 1 nT... small
-  sig.template head<15>() << Vec3::Constant(3.0), Vec3::Constant(0.3), Vec3::Constant(0.02), Vec3::Constant(3e-3),
+  // the attitude known to 0.6 deg: magnetometer means from the start (§8c)
+  sig.template head<15>() << Vec3::Constant(3.0), Vec3::Constant(0.3), Vec3::Constant(0.01), Vec3::Constant(3e-3),
       Vec3::Constant(0.08);
   init.P0 = sig.cwiseProduct(sig).asDiagonal();
   return init;
@@ -101,6 +102,16 @@ TEST_CASE("with 0.1 s intervals each interval leaves one magnetometer record, at
   Navigator<L> nav(params_with(0.1, false, {}), start<L>(C_nb));
   // 500 samples, one mean per 10; the fixes fall on interval ends and add none.
   CHECK(drive(nav, C_nb) == 50);
+}
+
+TEST_CASE("while the attitude is not known to 1 deg each magnetometer sample is fused alone (§8c)") {
+  using L = StateLayout<false, false, false>;
+  const Mat3 C_nb = dcm_from_euler(Vec3(0.0, 0.0, 0.5));
+  InitialState uncertain = start<L>(C_nb);
+  uncertain.P0.block<3, 3>(L::kAtt, L::kAtt) = Mat3::Identity() * std::pow(0.05, 2);   // 3 deg
+  Navigator<L> known(params_with(0.1, false, {}), start<L>(C_nb)), not_known(params_with(0.1, false, {}), uncertain);
+  CHECK(drive(known, C_nb) == 50);       // means from the start: 0.6 deg
+  CHECK(drive(not_known, C_nb) > 60);    // single samples first
 }
 
 TEST_CASE("the smoother's tape is refused with a covariance interval (§8c)") {

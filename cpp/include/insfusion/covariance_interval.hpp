@@ -53,20 +53,19 @@ struct DeferredSums {
   }
 };
 
-/// P over the interval from sums.t_P_s to t_s (skipped when no longer than tol); then t_P = t_s
-/// and the increment sums restart. F and G are left holding the interval's matrices.
+/// P over the interval from sums.t_P_s to t_s, then t_P = t_s and the increment sums restart
+/// (nothing when the interval is no longer than tol). F and G are left holding its matrices.
 template <class L>
 void propagate_over_interval(typename L::Mat& P, typename L::Mat& F, typename L::NoiseInput& G,
                              const typename L::NoiseVec& qc, const NavState& nav, const ImuNoise& noise,
                              const MagErrorModel& mag_errors, DeferredSums& sums, double t_s, double tol) {
   const double T = t_s - sums.t_P_s;
-  if (T > tol) {
-    error_model_jacobians<L>(nav, sums.dvel_b / T, sums.dtheta_b / T, noise, mag_errors, F, G);
-    typename L::Mat Q = block_process_noise<L>(G, qc, T);
-    Q.diagonal().template segment<3>(L::kAtt).array() += sums.var_att;
-    Q.diagonal().template segment<3>(L::kVel).array() += sums.var_vel;
-    kalman_predict_trapezoidal(P, transition_matrix(F, T, true), Q);
-  }
+  if (!(T > tol)) return;
+  error_model_jacobians<L>(nav, sums.dvel_b / T, sums.dtheta_b / T, noise, mag_errors, F, G);
+  typename L::Mat Q = block_process_noise<L>(G, qc, T);
+  Q.diagonal().template segment<3>(L::kAtt).array() += sums.var_att;
+  Q.diagonal().template segment<3>(L::kVel).array() += sums.var_vel;
+  kalman_predict_trapezoidal(P, transition_matrix(F, T, true), Q);
   sums.t_P_s = t_s;
   sums.dtheta_b.setZero();
   sums.dvel_b.setZero();

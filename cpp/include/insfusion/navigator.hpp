@@ -140,6 +140,12 @@ class Navigator {
   /// §8c: P brought up to the state time, then the mean of the magnetometer samples since the last one fused.
   void catch_up();
 
+  /// §8c: the attitude known to 1 deg (every attitude variance), so that a magnetometer mean is linear enough.
+  bool attitude_known() const {
+    constexpr double kSigmaRad = 1.0 * M_PI / 180.0;
+    return P_.diagonal().template segment<3>(L::kAtt).maxCoeff() <= kSigmaRad * kSigmaRad;
+  }
+
   /// A magnetometer sample (§5a): compensate, check, choose the block, update.
   void apply_mag(const MagSample& s);
 
@@ -394,7 +400,7 @@ void Navigator<L>::propagate(const Vec3& dtheta_raw_b, const Vec3& dvel_raw_b, d
 
 template <class L>
 void Navigator<L>::apply(const Pending& p) {
-  if (deferring() && !p.is_gnss) {  // summed, fused as a mean at the end of the interval (§8c)
+  if (deferring() && !p.is_gnss && attitude_known()) {  // summed, fused as a mean at the end of the interval (§8c)
     deferred_.add_mag(nav_.q_nb, est_.mag_bias_T, p.mag);
     return;
   }

@@ -31,7 +31,10 @@ def run_batch(params: FilterParams, init: InitialState, imu: np.ndarray, gnss: n
     heading_hold_released (bool): True when the filter used a heading-only update (a kind 3
     record with status 1) with its gain held off roll and pitch, and the smoothed rows are then
     those of a forward pass of their own with the hold released (§10 "Heading-only updates").
-    The filter's keys are the same with or without smooth."""
+    The filter's keys are the same with or without smooth. The smoother needs P at every step:
+    smooth with params.covariance_interval_s > 0 is a ValueError (§8c, from the Navigator).
+    Without smooth and with that interval, std and cov_blocks of row k are those of the last
+    covariance propagation or update, at most covariance_interval_s old (§8c)."""
     imu = np.asarray(imu, dtype=float).reshape(-1, 7)
     gnss = np.asarray(gnss, dtype=float).reshape(-1, 13)
     mag = np.asarray(mag, dtype=float).reshape(-1, 7)

@@ -146,9 +146,10 @@ def direction_angle_rad(u: np.ndarray, v: np.ndarray) -> float:
 
 def hard_iron_bin_radius_rad(m_b_T: np.ndarray, sigma_T: float) -> float:
     """§5a step 0: a bin takes a sample whose direction is within max(2 deg, 8 sigma_mag / |m_b|)
-    of its first sample's, m_b the raw sample at hand and sigma_mag = mag_white_T. (Two samples
-    of one direction differ by about sqrt(2) sigma_mag / |m_b| rad per axis: at
-    8 sigma_mag / |m_b| a bin closes by noise alone with a chance of about 1e-7 a sample.)"""
+    of its first sample's, m_b the raw sample at hand and sigma_mag its white noise (mag_white_T,
+    or mag_white_T / sqrt(n_m) for a magnetometer mean, §8c). (Two samples of one direction
+    differ by about sqrt(2) sigma_mag / |m_b| rad per axis: at 8 sigma_mag / |m_b| a bin closes
+    by noise alone with a chance of about 1e-7 a sample.)"""
     return max(HARD_IRON_BIN_MIN_RADIUS_RAD,
                HARD_IRON_BIN_NOISE_RADIUS * float(sigma_T)
                / float(np.linalg.norm(np.asarray(m_b_T, dtype=float))))
@@ -197,8 +198,9 @@ def gather_in_hard_iron_fit(fit: HardIronFit, m_b_T: np.ndarray, F_T: float,
     """§5a step 0, a learning sample that passed check 1 (raw m_b, F = |m_n_hat|): with no open
     bin it starts one; within the open bin's radius (in_hard_iron_bin) the bin takes it; beyond
     it the open bin closes and enters the fit (add_bin_to_hard_iron_fit) and the sample starts
-    the next. Returns the fit and whether a bin entered (the hard-iron block is then to be set
-    from the fit, hard_iron_fit_solution)."""
+    the next. sigma_T is the sample's white noise (§8c: that of a mean), for its radius and for
+    the vy of the bin it closes. Returns the fit and whether a bin entered (the hard-iron block
+    is then to be set from the fit, hard_iron_fit_solution)."""
     bin_ = fit.open_bin
     if bin_ is None:
         return replace(fit, open_bin=new_hard_iron_bin(m_b_T, F_T)), False

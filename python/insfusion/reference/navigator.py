@@ -13,12 +13,20 @@ and the heading block, and in heading mode with a magnetometer block the field-s
 follows the heading one (step 6). The error state has the layout of the FilterParams (§0.1,
 layout.py).
 
+With a covariance interval Tc = covariance_interval_s > 0 (§8c) the state is still mechanized at
+every step and split at every measurement, but P is propagated once per interval, on the sums of
+the compensated increments and of the increment variances since t_P (the time P refers to), and
+the magnetometer samples of an interval wait in sums and are fused as one mean sample (white noise
+mag_white_T / sqrt(n_m)): both before every GNSS fix, and at the end of the push_imu that ends
+an interval (t - t_P >= Tc - tol).
+
 When asked (record_nodes, batch.run_batch(smooth=True)) the navigator also keeps the nodes of
 the fixed-interval smoother (§10): before every propagation the node's state and P+, after it
 Phi and P-, at every feedback its x, and on the propagation into a node where a GNSS block reset
 its states (§8a) the mark that restarts the backward pass there (§10 Resets); run_batch then runs
 the backward pass (smoother.py) and applies the smoothed errors to the stored states with the
-same feedback as the filter's (`feedback`).
+same feedback as the filter's (`feedback`). The nodes need P at every step: refused with a
+covariance interval (§8c).
 The heading block's gain is held off roll and pitch (§5, heading_holds_tilt, default true); when
 the filter used such an update, run_batch smooths the nodes of a forward pass of its own with the
 hold released (heading_holds_tilt = False: the full Kalman gain of §6), §10 "Heading-only
@@ -26,7 +34,7 @@ updates".
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -45,6 +53,9 @@ PENDING_CAPACITY = 64  # §8
 # §5, §6.2: the heading block gets no gain on the north and east tilt (while the hold is on,
 # Navigator(heading_holds_tilt=True), the default)
 HEADING_ZERO_GAIN_ROWS = (K_ATT + 0, K_ATT + 1)
+# §8c: magnetometer samples are summed into interval means only once every attitude variance is
+# below (1 deg)^2
+MEAN_MAX_ATTITUDE_VAR_RAD2 = np.radians(1.0) ** 2
 
 # §8a: the states a GNSS block resets to the fix, by record kind
 GNSS_RESET_BLOCKS = {KIND_GNSS_POSITION: POS, KIND_GNSS_VELOCITY: VEL}
@@ -56,6 +67,19 @@ def _increment_input(layout: Layout) -> np.ndarray:
     B[ATT, 0:3] = np.eye(3)
     B[VEL, 3:6] = np.eye(3)
     return B
+
+
+def _covariance_interval_s(params: FilterParams, record_nodes: bool) -> float:
+    """Tc = covariance_interval_s (§8c, §9), finite and >= 0; refused (> 0) with the smoother's
+    nodes, which need the covariance at every step (§8c, §10)."""
+    Tc_s = float(params.covariance_interval_s)
+    if not (np.isfinite(Tc_s) and Tc_s >= 0.0):
+        raise ValueError(f"covariance_interval_s = {Tc_s!r}: must be finite and >= 0 (§8c)")
+    if record_nodes and Tc_s > 0.0:
+        raise ValueError(f"covariance_interval_s = {Tc_s:g} s: the fixed-interval smoother (§10) "
+                         "needs the covariance at every step, so it runs with "
+                         "covariance_interval_s = 0 only (§8c)")
+    return Tc_s
 
 
 def _initial_estimate(layout: Layout, name: str, value) -> np.ndarray:
@@ -185,6 +209,38 @@ class _GnssFix:
 class _MagSample:
     m_b_T: np.ndarray
     m_n_T: np.ndarray
+    sigma_T: float           # its white noise: mag_white_T, or mag_white_T / sqrt(n_m) (§8c)
+
+
+@dataclass
+class _IncrementSums:
+    """§8c: the sums since t_P of the compensated increments (body, as mechanized, §3) and of
+    the increment variances (§8) of every mechanization; zero after each propagation."""
+    dtheta_b_rad: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    dvel_b_m_s: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    var_att_rad2: float = 0.0
+    var_vel_m2_s2: float = 0.0
+
+    def add(self, dtheta_b_rad: np.ndarray, dvel_b_m_s: np.ndarray, var_att_rad2: float,
+            var_vel_m2_s2: float) -> None:
+        self.dtheta_b_rad = self.dtheta_b_rad + dtheta_b_rad
+        self.dvel_b_m_s = self.dvel_b_m_s + dvel_b_m_s
+        self.var_att_rad2 += var_att_rad2
+        self.var_vel_m2_s2 += var_vel_m2_s2
+
+
+@dataclass
+class _MagSums:
+    """§8c: the magnetometer samples since the last mean, S_mn (the sum of C_nb (m_b - bm_hat),
+    T, NED), S_model (the sum of the model field m_n, T, NED) and their count n_m."""
+    used_n_T: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    model_n_T: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    count: int = 0
+
+    def add(self, used_n_T: np.ndarray, model_n_T: np.ndarray) -> None:
+        self.used_n_T = self.used_n_T + used_n_T
+        self.model_n_T = self.model_n_T + model_n_T
+        self.count += 1
 
 
 @dataclass
@@ -201,7 +257,8 @@ class Navigator:
     def __init__(self, params: FilterParams, init: InitialState, t0_s: float = 0.0,
                  record_nodes: bool = False, heading_holds_tilt: bool = True):
         """record_nodes: keep the nodes of the fixed-interval smoother (§10, smoother_nodes);
-        off by default (it stores three n x n matrices per propagation).
+        off by default (it stores three n x n matrices per propagation); a ValueError with
+        covariance_interval_s > 0 (§8c: the smoother needs P at every step).
         heading_holds_tilt: the heading block's gain is zeroed on the north and east tilt
         (§5, the filter's, default); False releases it, the full Kalman gain of §6: the forward
         pass the smoother runs on when the filter used a held heading update (§10 "Heading-only
@@ -231,6 +288,12 @@ class Navigator:
         self._sg_hat = _initial_estimate(L, "gyro_scale", init.gyro_scale)
         self._sa_hat = _initial_estimate(L, "accel_scale", init.accel_scale)
         self._t_s = float(t0_s)
+        # §8c: the covariance interval (0: P at every step and every magnetometer sample fused,
+        # §8), t_P (the time P refers to) and the sums since t_P and since the last mean
+        self._covariance_interval_s = _covariance_interval_s(params, record_nodes)
+        self._t_P_s = self._t_s
+        self._increment_sums = _IncrementSums()
+        self._mag_sums = _MagSums()
         self._mag_mode = magnetometer.initial_mode(params, self._t_s)   # §5a.4
         # §5a step 0, §8: the hard-iron sphere fit of the learning phase under way and its open
         # bin (None: no phase)
@@ -457,6 +520,9 @@ class Navigator:
         if t_s - self._t_s > tol:
             self._step(t_s, dtheta_rest_b, dvel_rest_b, var_att_rest, var_vel_rest)
         self._t_s = t_s  # the state is at t_k even when a step shorter than tol was skipped (§8)
+        if (self._covariance_interval_s > 0.0
+                and t_s - self._t_P_s >= self._covariance_interval_s - tol):
+            self._end_interval()   # §8c (2): the interval is over
         self._check_health(whole_P=False)
 
     def push_gnss(self, t_s: float, lat_rad: float, lon_rad: float, height_m: float,
@@ -474,7 +540,7 @@ class Navigator:
         if not self.params.use_mag:
             return
         sample = _MagSample(np.asarray(m_b_T, dtype=float).copy(),
-                            np.asarray(m_n_T, dtype=float).copy())
+                            np.asarray(m_n_T, dtype=float).copy(), self.params.mag_white_T)
         self._push(float(t_s), sample)
 
     # ---- internals ------------------------------------------------------------------------
@@ -493,7 +559,8 @@ class Navigator:
     def _step(self, t_new_s: float, dtheta_raw_b: np.ndarray, dvel_raw_b: np.ndarray,
               var_att: float, var_vel: float) -> None:
         """Mechanize (§3) and propagate P (§4) from the state time to t_new_s; var_att, var_vel:
-        this step's share of the increment variance (§8)."""
+        this step's share of the increment variance (§8). With a covariance interval (§8c) P is
+        not touched: the compensated increments and the variances add to the interval's sums."""
         dt_s = t_new_s - self._t_s
         if self._nodes is not None:   # §10: the node this propagation leaves
             self._nodes.close(self._t_s, self._state, self._estimate_vector(), self._P)
@@ -508,14 +575,28 @@ class Navigator:
         self._dtheta_prev_b = dtheta_b
         self._dvel_prev_b = dvel_b
         self._omega_ib_b = dtheta_b / dt_s
-        f_b = dvel_b / dt_s
+        if self._covariance_interval_s > 0.0:
+            # §8c: P waits for the end of the interval (_propagate_interval)
+            self._increment_sums.add(dtheta_b, dvel_b, var_att, var_vel)
+        else:
+            Phi = self._propagate_covariance(dt_s, dvel_b / dt_s, self._omega_ib_b, var_att,
+                                             var_vel, self.params.second_order_phi)
+            if self._nodes is not None:   # §10: Phi_j and P-_{j+1}
+                self._nodes.open_next(Phi, self._P)
+        self._t_s = t_new_s
 
+    def _propagate_covariance(self, dt_s: float, f_b: np.ndarray, omega_ib_b: np.ndarray,
+                              var_att: float, var_vel: float, second_order: bool) -> np.ndarray:
+        """P over dt_s (§4) with F and G at the current state and the rates f_b (m/s^2),
+        omega_ib_b (rad/s), the increment variances var_att (rad^2), var_vel ((m/s)^2) added to
+        Q (§8): over an IMU step or part of one, or over a covariance interval (§8c).
+        Returns Phi."""
         s = self._state
         C_nb = s.C_nb
         F = error_model.system_matrix_for(self.params, self._layout, s.lat_rad, s.height_m, s.v_n,
-                                          C_nb, f_b, self._omega_ib_b)
+                                          C_nb, f_b, omega_ib_b)
         G = error_model.noise_input_matrix(C_nb, self._layout)
-        Phi = error_model.transition_matrix(F, dt_s, self.params.second_order_phi)
+        Phi = error_model.transition_matrix(F, dt_s, second_order)
         # The increment variance is added to Q = G Qc G^T dt before the discretization (§8): as
         # a white input of density var / dt over the step, Qd = (Phi Q Phi^T + Q) / 2 being
         # linear in Q
@@ -523,15 +604,53 @@ class Navigator:
         Qd = (error_model.discrete_noise(Phi, G, self._Qc, dt_s)
               + error_model.discrete_noise(Phi, self._increment_input, Qc_increment, dt_s))
         self._P = error_model.propagate_covariance(self._P, Phi, Qd)
-        if self._nodes is not None:   # §10: Phi_j and P-_{j+1}
-            self._nodes.open_next(Phi, self._P)
-        self._t_s = t_new_s
+        return Phi
+
+    def _end_interval(self) -> None:
+        """§8c, before a GNSS fix and at the end of the push_imu that ends an interval: the
+        covariance propagation, then the magnetometer mean."""
+        self._propagate_interval()
+        self._fuse_mag_mean()
+
+    def _propagate_interval(self) -> None:
+        """§8c: P from t_P to the state time t when T = t - t_P > tol, with F and G at the
+        current state, the interval's mean rates omega_ib_b = S_dtheta / T, f_b = S_dvel / T,
+        Phi of second order whatever second_order_phi says, and S_var_att, S_var_vel added to
+        Q; then t_P = t and the increment sums are zeroed. omega_ib_b of the navigator (the GNSS
+        velocity lever arm's) stays the last step's."""
+        T_s = self._t_s - self._t_P_s
+        if not T_s > self.params.time_tolerance_s:
+            return
+        sums = self._increment_sums
+        self._propagate_covariance(T_s, sums.dvel_b_m_s / T_s, sums.dtheta_b_rad / T_s,
+                                   sums.var_att_rad2, sums.var_vel_m2_s2, second_order=True)
+        self._t_P_s = self._t_s
+        self._increment_sums = _IncrementSums()
+
+    def _fuse_mag_mean(self) -> None:
+        """§8c: the samples since the last mean (when there are any, n_m > 0) as one sample at
+        the state time, m_b = C_nb^T S_mn / n_m + bm_hat, m_n = S_model / n_m (C_nb, bm_hat now),
+        white noise mag_white_T / sqrt(n_m), applied as any sample (§5a); the sums are zeroed."""
+        sums = self._mag_sums
+        n_m = sums.count
+        if n_m == 0:
+            return
+        self._mag_sums = _MagSums()
+        mean = _MagSample(self._state.C_nb.T @ sums.used_n_T / n_m + self._bm_hat_T,
+                          sums.model_n_T / n_m, self.params.mag_white_T / np.sqrt(n_m))
+        self._apply_mag(self._t_s, mean)
 
     def _apply(self, t_s: float, measurement) -> None:
         """Apply a measurement at the current state time (§8): GNSS position then velocity,
-        or the magnetometer (§5a)."""
+        or the magnetometer (§5a). With a covariance interval (§8c) a fix comes after the
+        interval's end (P and the magnetometer mean brought to it), and a magnetometer sample
+        waits in the sums for the mean once the attitude is known to 1 deg (before: after the
+        interval's end, alone)."""
         p, L = self.params, self._layout
+        interval = self._covariance_interval_s > 0.0
         if isinstance(measurement, _GnssFix):
+            if interval:
+                self._end_interval()   # §8c (1)
             z, H, R = measurements.gnss_position(self._state, self._lever_b, measurement.lat_rad,
                                                  measurement.lon_rad, measurement.height_m,
                                                  measurement.std_pos_ned_m, L)
@@ -544,7 +663,13 @@ class Navigator:
             self._check_health(whole_P=True)
             self._P, repaired = repair_covariance(self._P)
             self._covariance_repairs += int(repaired)
+        elif interval and np.max(np.diag(self._P)[ATT]) <= MEAN_MAX_ATTITUDE_VAR_RAD2:
+            # §8c: with C_nb and bm_hat now; no record
+            self._mag_sums.add(self._state.C_nb @ (measurement.m_b_T - self._bm_hat_T),
+                               measurement.m_n_T)
         else:
+            if interval:
+                self._end_interval()   # §8c: the attitude not known to 1 deg, the sample alone
             self._apply_mag(t_s, measurement)
 
     def _check_health(self, whole_P: bool) -> None:
@@ -554,7 +679,8 @@ class Navigator:
     def _apply_mag(self, t_s: float, sample: _MagSample) -> None:
         """§5a for one sample: step 0 (learning the hard iron: the sphere fit); else the checks,
         the vector block's nis, the mode, the block of the sample's mode, and in heading mode
-        with a magnetometer block the field-strength block after it (step 6)."""
+        with a magnetometer block the field-strength block after it (step 6). sigma_mag of
+        §5 and §5a is the sample's own white noise (§8c: a mean's is mag_white_T / sqrt(n_m))."""
         p, L = self.params, self._layout
         # §5: the compensated sample and the filter's field
         m_used_b_T = sample.m_b_T - self._bm_hat_T
@@ -574,7 +700,7 @@ class Navigator:
         # §5a.3-4: the vector block and its nis, which the auto mode follows over the samples
         # that passed both checks (elsewhere its statistics have no use but the vector record)
         vector_block = measurements.magnetometer_vector(self._state, m_used_b_T, m_n_hat_T,
-                                                        p.mag_white_T, L)
+                                                        sample.sigma_T, L)
         if p.mag_fusion == MAG_FUSION_AUTO and failed_check is None:
             _, nis_vector = kalman.innovation_statistics(self._P, *vector_block)
             self._mag_mode = magnetometer.next_mode(self._mag_mode, p, t_s, nis_vector)
@@ -583,7 +709,7 @@ class Navigator:
             self._mag_block(t_s, KIND_MAG, *vector_block, p.mag_nis_gate, failed_check)
             return
         z, H, R = measurements.magnetometer_heading(self._state, m_used_b_T, m_n_hat_T,
-                                                    p.mag_white_T, p.field_error_sigma_T, L)
+                                                    sample.sigma_T, p.field_error_sigma_T, L)
         self._mag_block(t_s, KIND_MAG_HEADING, z, H, R, p.mag_heading_nis_gate, failed_check,
                         HEADING_ZERO_GAIN_ROWS if self._heading_holds_tilt else ())
         if self._has_mag_block:
@@ -592,7 +718,7 @@ class Navigator:
             # chi-square gate
             z, H, R = measurements.magnetometer_field_strength(sample.m_b_T - self._bm_hat_T,
                                                                sample.m_n_T + self._en_hat_T,
-                                                               p.mag_white_T, L, self._P)
+                                                               sample.sigma_T, L, self._P)
             self._mag_block(t_s, KIND_MAG_MAGNITUDE, z, H, R, p.mag_heading_nis_gate,
                             failed_check)
 
@@ -609,7 +735,7 @@ class Navigator:
         cross-covariances zeroed - and starts the next. Nothing else changes; steps 2-6 are
         skipped: the mode and a_nis stay, t_prev becomes the sample's time."""
         p, L = self.params, self._layout
-        z, H, R = measurements.magnetometer_field_strength(m_used_b_T, m_n_hat_T, p.mag_white_T,
+        z, H, R = measurements.magnetometer_field_strength(m_used_b_T, m_n_hat_T, sample.sigma_T,
                                                            L, self._P)
         S, nis = kalman.innovation_statistics(self._P, z, H, R)
         status = STATUS_USED if passes_magnitude else magnetometer.check_status(False)
@@ -621,7 +747,7 @@ class Navigator:
                                                                    self._P[mb, mb], F_T)
         if passes_magnitude:
             self._hard_iron_fit, entered = magnetometer.gather_in_hard_iron_fit(
-                self._hard_iron_fit, sample.m_b_T, F_T, p.mag_white_T)
+                self._hard_iron_fit, sample.m_b_T, F_T, sample.sigma_T)
             if entered:
                 bm_hat_T, P_mb = magnetometer.hard_iron_fit_solution(self._hard_iron_fit)
                 if self._nodes is not None:

@@ -20,6 +20,9 @@ the nodes before it.
 
 The smoothed state at node j is node j's state with the feedback of §7 applied with x = dxs_j
 (navigator.feedback); its covariance is Ps_j.
+
+The nodes need the covariance at every step: with covariance_interval_s > 0 (§8c) the navigator
+refuses to record them (ValueError), and so does run_batch(smooth=True).
 """
 from __future__ import annotations
 
