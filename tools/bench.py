@@ -2,7 +2,7 @@
 """Benchmark insfusion on a 30-minute, 100 Hz run: magnetometer update at every epoch, GNSS
 position and velocity at 1 Hz.
 
-    python tools/bench.py [--preset paper] [--runs 5] [--prefix-s 20] [--json FILE]
+    python tools/bench.py [--preset paper] [--covariance-interval S] [--runs 5] [--prefix-s 20] [--json FILE]
 
 Prints, each the median of --runs runs (whole processes: of 3), for the preset's filter (paper:
 the default 21 states; paper15: the report's 15): (a) the C++ batch throughput (engine call only,
@@ -15,6 +15,7 @@ memory of this process. The machine is described in the output. Uses the install
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -99,16 +100,39 @@ def _montecarlo_runs_per_min(config) -> float:
     return 2 * jobs / (time.perf_counter() - t0) * 60.0
 
 
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(float(v)) if isinstance(v, float) else repr(v)
+
+
+def _config_file(config, path: Path) -> Path:
+    """config as a TOML file for `insfusion run --config` (every value written out)."""
+    lines = []
+    for section, values in config.to_dict().items():
+        lines += [f"[{section}]"] + [f"{k} = {_toml_value(v)}" for k, v in values.items()] + [""]
+    path.write_text("\n".join(lines), encoding="utf-8")
+    return path
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--prefix-s", type=float, default=20.0, help="seconds run by the NumPy reference")
     ap.add_argument("--mode", default="urban")
     ap.add_argument("--preset", default="paper", help="its filter is timed (paper15: the report's 15 states)")
+    ap.add_argument("--covariance-interval", type=float, default=None, metavar="S",
+                    help="[filter] covariance_interval_s for every figure (docs/algorithm.md §8c; default: the preset's)")
     ap.add_argument("--json", metavar="FILE")
     args = ap.parse_args(argv)
 
     config = insfusion.Config.preset(args.preset)
+    if args.covariance_interval is not None:
+        config = config.replace(filter=dataclasses.replace(config.filter, covariance_interval_s=args.covariance_interval))
     ds = insfusion.simulate(config, mode=args.mode, seed=1, duration_s=1800.0)
     inputs = prepare(ds, config)
     n = inputs.imu.shape[0]
@@ -126,11 +150,13 @@ def main(argv: list[str] | None = None) -> int:
         folder = str(Path(tmp) / "ds")
         simulate_s = _whole_process_s(cli + ["simulate", "--preset", args.preset, "--mode", args.mode, "--seed", "1",
                                              "--duration", "1800", "--out", folder], 3)
-        run_s = _whole_process_s(cli + ["run", folder, "--out", str(Path(tmp) / "out"), "--preset", args.preset], 3)
+        settings = ["--config", str(_config_file(config, Path(tmp) / "config.toml"))]
+        run_s = _whole_process_s(cli + ["run", folder, "--out", str(Path(tmp) / "out")] + settings, 3)
     montecarlo = _montecarlo_runs_per_min(config)
 
     result = {
         "preset": args.preset,
+        "covariance_interval_s": config.filter.covariance_interval_s,
         "states": state_blocks(inputs.params)["size"],
         "epochs": n,
         "gnss_fixes": int(inputs.gnss.shape[0]),
@@ -148,7 +174,8 @@ def main(argv: list[str] | None = None) -> int:
         "machine": _machine(),
     }
     print(f"machine: {result['machine']}")
-    print(f"preset {args.preset}: {result['states']} error states")
+    print(f"preset {args.preset}: {result['states']} error states, covariance interval "
+          f"{config.filter.covariance_interval_s:g} s")
     print(f"(a) C++ batch:                {result['cpp_batch_epochs_per_s']:12,.0f} epochs/s "
           f"({n} epochs in {result['cpp_batch_seconds_median']:.3f} s, median of {args.runs})")
     print(f"(b) Python streaming:         {streaming:12,.0f} epochs/s (one call per sample, {k} epochs)")

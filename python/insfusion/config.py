@@ -166,10 +166,11 @@ class FilterSpec:
     imu_clip_noise: bool = _flag(True, "a sample flagged as clipped adds the variance of the increment it "
                                  "may have lost (increment_variance.py)")
     second_order_phi: bool = _flag(False, "Phi = I + F dt + (F dt)^2/2")
-    covariance_interval_s: float = _num(0.0, 0.0, 1.0, doc="propagate the covariance once per interval of this "
-                                        "length and fuse the magnetometer samples of each interval as their mean "
-                                        "(docs/algorithm.md §8c; the accuracy it costs: README, Speed); 0 = at "
-                                        "every IMU step, as the report does")
+    covariance_interval_s: float = _num(0.1, 0.0, 1.0, doc="propagate the covariance once per interval of this "
+                                        "length and fuse the magnetometer samples of each interval as their mean, "
+                                        "once the attitude is known to 1 deg (docs/algorithm.md §8c; the accuracy "
+                                        "it costs, none measurable: README, Speed); 0 = at every IMU step, as the "
+                                        "report does (preset paper15)")
     time_tolerance_s: float = _num(1e-6, 0.0, 1.0)
     std_position_m: float = _num(5.0, 0.0, lo_open=True, doc="initial 1-sigma when not given")
     std_velocity_m_s: float = _num(0.5, 0.0, lo_open=True)

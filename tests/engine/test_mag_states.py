@@ -60,7 +60,12 @@ def test_a_5_uT_hard_iron_is_learned_and_the_magnetometer_used():
     inn = sol.innovations
     late = inn[:, 0] >= SKIP_S
     vector = late & (inn[:, 1] == KIND_MAG)
-    assert np.mean(inn[vector, 2] == STATUS_USED) > 0.95 and vector.sum() > 0.9 * (ds.mag.t_s >= SKIP_S).sum()
+    assert np.mean(inn[vector, 2] == STATUS_USED) > 0.95
+    # used throughout: in at least 90 % of the seconds after SKIP_S (a record per sample, or per
+    # 0.1 s interval's mean, docs/algorithm.md §8c)
+    seconds = np.arange(np.ceil(SKIP_S), np.floor(ds.mag.t_s[-1]))
+    used_seconds = np.floor(inn[vector & (inn[:, 2] == STATUS_USED), 0])
+    assert np.isin(seconds, used_seconds).mean() > 0.9
     # it learned from the field strength first, then steered the attitude
     assert np.any((inn[:, 1] == KIND_MAG_MAGNITUDE) & (inn[:, 2] == STATUS_USED))
     b, sd = sol.block_estimates["mag_bias"][-1], sol.block_std["mag_bias"][-1]

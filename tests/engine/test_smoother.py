@@ -68,7 +68,8 @@ def test_checkpoints_change_nothing(urban_run):
     from insfusion import _core
     config, ds, _ = urban_run
     inp = prepare(ds, config)
-    args = (inp.params, inp.init, inp.imu[:3000], inp.gnss, inp.mag, None)
+    params = dataclasses.replace(inp.params, covariance_interval_s=0.0)   # the smoother's (§8c)
+    args = (params, inp.init, inp.imu[:3000], inp.gnss, inp.mag, None)
     whole = _core.run_batch(*args, smooth=True, checkpoint_rows=10**6)["smoothed"]
     pieces = _core.run_batch(*args, smooth=True, checkpoint_rows=7)["smoothed"]
     for key in ("nav", "std", "cov_blocks", "bias", "extra"):
