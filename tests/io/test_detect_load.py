@@ -35,6 +35,18 @@ def test_dataset_folder_round_trip_and_describe(tmp_path):
         load(tmp_path / "ds", mounting_rpy_deg=(0, 0, 0))
 
 
+def test_a_run_can_leave_the_truth_unread(tmp_path):
+    from insfusion.dataset import Trajectory
+    ds = small_dataset()
+    t = ds.imu.t_s
+    ds.truth = Trajectory(t_s=t, lat_rad=np.radians(np.full(t.size, 63.42)), lon_rad=np.radians(np.full(t.size, 10.41)),
+                          height_m=np.full(t.size, 100.0), vel_ned_m_s=np.zeros((t.size, 3)),
+                          euler_rad=np.zeros((t.size, 3)))
+    write_dataset(ds, tmp_path / "ds")
+    assert load(tmp_path / "ds").truth.t_s.size == t.size
+    assert load(tmp_path / "ds", read_truth=False).truth is None
+
+
 def test_clipping_flags_round_trip_and_bad_bits_are_named(tmp_path):
     ds = small_dataset()
     clipped = np.zeros((ds.imu.t_s.size, 3), bool)
