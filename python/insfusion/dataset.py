@@ -163,7 +163,7 @@ def read_csv_columns(path: Path, required: list[str], optional: list[str] = ()) 
     optional columns; required columns must hold finite numbers, and no column an infinity."""
     expected = f"a CSV of numbers with a header line {', '.join(required)}"
     text = read_text(path, DatasetError, expected)
-    if not text.strip():
+    if not text or text.isspace():
         raise DatasetError(f"{path}: empty file, expected a header line with columns "
                            f"{', '.join(required)}")
     header = [c.strip() for c in text.partition("\n")[0].rstrip("\r").split(",")]

@@ -18,12 +18,12 @@ def read_numbers(path: Path, text: str, n_columns: int) -> np.ndarray | None:
     n_columns cells of numbers."""
     import polars as pl
 
-    body = text.partition("\n")[2]
-    rows = body.count("\n") + (0 if body.endswith("\n") or not body else 1)
-    if body.count(",") != rows * (n_columns - 1) or '"' in body:
-        return None   # a short or long row, or a blank line (polars would fill it with nulls)
-    if rows == 0:
+    start = text.find("\n") + 1     # where the rows begin (counted in place: no copy of the text)
+    if start == 0 or start == len(text):
         return np.empty((0, n_columns))
+    rows = text.count("\n", start) + (0 if text.endswith("\n") else 1)
+    if text.count(",", start) != rows * (n_columns - 1) or text.find('"', start) >= 0:
+        return None   # a short or long row, or a blank line (polars would fill it with nulls)
     try:
         frame = pl.read_csv(path, has_header=False, skip_rows=1,
                             schema={f"c{k}": pl.Float64 for k in range(n_columns)})
