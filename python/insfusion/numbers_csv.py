@@ -2,7 +2,8 @@
 per line; an empty cell or NaN means "not given"), read and written through polars: a multithreaded
 parser with exact float parsing and a writer with shortest round-trip formatting.
 
-Only the well-formed case goes through polars. `read_numbers` returns None for anything it
+The same reader serves headerless tables split by another single character (the KF-GINS text
+files, io/kfgins.py). Only the well-formed case goes through polars. `read_numbers` returns None for anything it
 cannot vouch for (a short or long row, a blank line, a cell that is not a number), so that the
 caller re-reads line by line and names the first bad cell (dataset.read_csv_columns)."""
 from __future__ import annotations
@@ -12,20 +13,21 @@ from pathlib import Path
 import numpy as np
 
 
-def read_numbers(path: Path, text: str, n_columns: int) -> np.ndarray | None:
-    """The rows below the header of the CSV file at path (whose text is `text`) as an
-    (rows, n_columns) float64 array, empty cells as NaN; None unless every line holds exactly
-    n_columns cells of numbers."""
+def read_numbers(source: Path | bytes, text: str, n_columns: int, *, separator: str = ",",
+                 header: bool = True) -> np.ndarray | None:
+    """The rows of `text` (below its header line if `header`), read by polars from `source` (the
+    file, or the bytes of `text`) as an (rows, n_columns) float64 array, empty cells as NaN; None
+    unless every line holds exactly n_columns cells of numbers split by one `separator` each."""
     import polars as pl
 
-    start = text.find("\n") + 1     # where the rows begin (counted in place: no copy of the text)
-    if start == 0 or start == len(text):
+    start = text.find("\n") + 1 if header else 0     # where the rows begin (counted in place: no copy)
+    if (header and start == 0) or start == len(text):
         return np.empty((0, n_columns))
     rows = text.count("\n", start) + (0 if text.endswith("\n") else 1)
-    if text.count(",", start) != rows * (n_columns - 1) or text.find('"', start) >= 0:
+    if text.count(separator, start) != rows * (n_columns - 1) or text.find('"', start) >= 0:
         return None   # a short or long row, or a blank line (polars would fill it with nulls)
     try:
-        frame = pl.read_csv(path, has_header=False, skip_rows=1,
+        frame = pl.read_csv(source, has_header=False, skip_rows=1 if header else 0, separator=separator,
                             schema={f"c{k}": pl.Float64 for k in range(n_columns)})
     except (pl.exceptions.PolarsError, ValueError, OSError):
         return None

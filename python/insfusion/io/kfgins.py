@@ -32,12 +32,14 @@ from __future__ import annotations
 
 import datetime as dt
 import math
+import re
 from pathlib import Path
 
 import numpy as np
 
 from ..dataset import Dataset, GnssData, ImuData, InitialState, Trajectory, check_lat_lon, check_times
 from ..dataset_checks import MAX_TIME_S
+from ..numbers_csv import read_numbers
 from ._common import (UTC, DatasetError, empty_imu, fmt_vec, gps_to_utc, rate_line, read_text,
                       utc_to_gps)
 
@@ -54,6 +56,13 @@ def read_table(path: str | Path, allowed: tuple[int, ...], what: str) -> np.ndar
         text = path.read_text(encoding="utf-8", errors="replace")
     except OSError as exc:
         raise DatasetError(f"{path}: cannot read: {exc.strerror}") from None
+    first_line = _FIRST_LINE.search(text)
+    first = first_line.group() if first_line else ""
+    ncol = len(first.replace(",", " ").split())
+    if first[:1] not in "#%" and ncol in allowed:
+        data = _read_table_fast(path, text, ncol)
+        if data is not None and np.all(np.isfinite(data)):
+            return data
     rows = []
     ncol = None
     for lineno, line in enumerate(text.splitlines(), start=1):
@@ -81,6 +90,26 @@ def read_table(path: str | Path, allowed: tuple[int, ...], what: str) -> np.ndar
         i = int(np.flatnonzero(~np.all(np.isfinite(data), axis=1))[0])
         raise DatasetError(f"{path}: data row {i + 1}: not a finite number")
     return data
+
+
+_FIRST_LINE = re.compile(r"\S.*")
+# what the line reader takes for one separator: a run of spaces, tabs, commas (and a CR)
+_SEPARATOR_RUN = re.compile(r"[ \t,\r]+")
+_LINE_EDGE = re.compile(r" ?\n ?")
+
+
+def _read_table_fast(path: Path, text: str, ncol: int) -> np.ndarray | None:
+    """The table through polars, its separators first brought to one space each (unless they
+    already are, as the writer writes them); None for anything else (a comment or blank line,
+    a short or long line, a cell that is not a number), which the line reader then names."""
+    if any(s in text for s in ("\t", ",", "\r", "  ", " \n", "\n ")) or text[:1] == " ":
+        text = _LINE_EDGE.sub("\n", _SEPARATOR_RUN.sub(" ", text)).strip(" \n")
+        source = text.encode("utf-8")
+    else:
+        stripped = text.rstrip("\n")
+        source = path if len(stripped) >= len(text) - 1 else stripped.encode("utf-8")   # blank lines at the end
+        text = stripped
+    return read_numbers(source, text, ncol, separator=" ", header=False)
 
 
 def _is_float(c: str) -> bool:
