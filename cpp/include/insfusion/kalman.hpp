@@ -1,5 +1,5 @@
 // Kalman predict and Joseph-form update for an n-state filter (docs/algorithm.md §4, §6):
-//   predict   P = Phi P Phi^T + Qd
+//   predict   P = Phi P Phi^T + Qd (dense, or through the phi-model's structure: error_model_times)
 //   update    S = H P H^T + R, nis = z^T S^-1 z, then sequential scalar rows (R diagonal):
 //             K = P h^T / (h P h^T + r)  (optionally times a 0/1 mask: some rows held at zero),
 //             x += K (z_i - h x),  P = (I - K h) P (I - K h)^T + K r K^T  (exact for any K)
@@ -74,15 +74,28 @@ void kalman_predict_first_order(Eigen::Matrix<double, N, N>& P, const Eigen::Mat
   symmetrize(P);
 }
 
-/// The same prediction with the trapezoidal Qd = (Phi Q Phi^T + Q)/2 folded in:
-/// Phi P Phi^T + Qd = Phi (P + Q/2) Phi^T + Q/2, one triple product instead of two.
-template <int N>
+/// Phi = I + F dt + (F dt)^2 / 2 for the phi-model F of any layout, the square through
+/// error_model_times (Lead, Trail: as there); the same as transition_matrix(F, dt, true) up to rounding.
+template <int N, int Lead = N, int Trail = 0>
+Eigen::Matrix<double, N, N> second_order_transition(const Eigen::Matrix<double, N, N>& F, double dt) {
+  const Eigen::Matrix<double, N, N> Fdt = F * dt;
+  Eigen::Matrix<double, N, N> Phi = error_model_times<N, Lead, Trail>(Fdt, Fdt);
+  Phi *= 0.5;
+  Phi += Fdt;
+  Phi.diagonal().array() += 1.0;
+  return Phi;
+}
+
+/// The prediction with the trapezoidal Qd = (Phi Q Phi^T + Q)/2 folded in, for a Phi with F's
+/// structure (I + F dt, second_order_transition): Phi P Phi^T + Qd = Phi A Phi^T + Q/2 with
+/// A = P + Q/2, one triple product instead of two, both products through error_model_times
+/// (Lead, Trail: as there) as Phi A Phi^T = (Phi (Phi A)^T)^T, A symmetric.
+template <int N, int Lead = N, int Trail = 0>
 void kalman_predict_trapezoidal(Eigen::Matrix<double, N, N>& P, const Eigen::Matrix<double, N, N>& Phi,
                                 const Eigen::Matrix<double, N, N>& Q) {
-  Eigen::Matrix<double, N, N> PhiP;
   P.noalias() += 0.5 * Q;
-  PhiP.noalias() = Phi * P;
-  P.noalias() = PhiP * Phi.transpose();
+  const Eigen::Matrix<double, N, N> PhiA_t = error_model_times<N, Lead, Trail>(Phi, P).transpose();
+  P = error_model_times<N, Lead, Trail>(Phi, PhiA_t);
   P.noalias() += 0.5 * Q;
   symmetrize(P);
 }
