@@ -40,10 +40,13 @@ def write_numbers(path: str | Path, names: list[str], parts: list[np.ndarray]) -
     (rows,) or (rows, k)): floats in their shortest round-trip form, integer arrays as integers."""
     import polars as pl
 
-    columns = [c for part in parts for c in np.asarray(part).reshape(len(part), -1).T]
+    def as_written(part) -> np.ndarray:   # the part's columns as contiguous rows, float64 or int64
+        a = np.asarray(part)
+        return np.ascontiguousarray(a.reshape(len(a), -1).T, dtype=np.int64 if a.dtype.kind in "iub" else np.float64)
+
+    columns = [c for part in parts for c in as_written(part)]
     if len(columns) != len(names):
         raise ValueError(f"{path}: {len(names)} column names for {len(columns)} columns")
     path = Path(path)
-    pl.DataFrame({name: values.astype(np.int64 if values.dtype.kind in "iub" else float)
-                  for name, values in zip(names, columns)}).write_csv(path)
+    pl.DataFrame(dict(zip(names, columns))).write_csv(path)
     return path

@@ -89,26 +89,27 @@ class Solution:
             extra += names + ["std_" + c for c in names]
         return SOLUTION_COLUMNS + extra
 
-    def table(self) -> np.ndarray:
-        """The solution.csv columns (self.columns()), in their on-disk units."""
+    def table(self) -> list[np.ndarray]:
+        """The solution.csv columns (self.columns()), in their on-disk units, as blocks of
+        consecutive columns, each (N,) or (N, k) (stacking them first would only copy them)."""
         from .evaluation.errors import radii
         traj = self.trajectory
         M, N = radii(traj.lat_rad)
         std_lat_deg = np.degrees(self.std_ned_m[:, 0] / (M + traj.height_m))
         std_lon_deg = np.degrees(self.std_ned_m[:, 1] / ((N + traj.height_m) * np.cos(traj.lat_rad)))
-        return np.column_stack([
+        return [
             trajectory_table(traj), std_lat_deg, std_lon_deg, self.std_ned_m[:, 2], self.std_vel_ned_m_s,
             np.degrees(self.std_euler_rad), self.std_ned_m[:, 0:2],
             self.gyro_bias_rad_s * RAD_S_TO_DEG_H, self.accel_bias_m_s2,
             self.std_gyro_bias_rad_s * RAD_S_TO_DEG_H, self.std_accel_bias_m_s2,
             *[a for name in self.block_estimates for a in (self.block_estimates[name] * OPTIONAL_BLOCK_COLUMNS[name][1],
-                                                           self.block_std[name] * OPTIONAL_BLOCK_COLUMNS[name][1])]])
+                                                           self.block_std[name] * OPTIONAL_BLOCK_COLUMNS[name][1])]]
 
     def write_table(self, path: str | Path) -> Path:
         """Write the solution.csv columns (self.columns()) to path."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        return write_numbers(path, self.columns(), [self.table()])
+        return write_numbers(path, self.columns(), self.table())
 
     def write(self, folder: str | Path) -> Path:
         """Write solution.csv, innovations.csv and summary.txt into folder."""

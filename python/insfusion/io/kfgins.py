@@ -99,17 +99,19 @@ _LINE_EDGE = re.compile(r" ?\n ?")
 
 
 def _read_table_fast(path: Path, text: str, ncol: int) -> np.ndarray | None:
-    """The table through polars, its separators first brought to one space each (unless they
-    already are, as the writer writes them); None for anything else (a comment or blank line,
-    a short or long line, a cell that is not a number), which the line reader then names."""
-    if any(s in text for s in ("\t", ",", "\r", "  ", " \n", "\n ")) or text[:1] == " ":
-        text = _LINE_EDGE.sub("\n", _SEPARATOR_RUN.sub(" ", text)).strip(" \n")
-        source = text.encode("utf-8")
-    else:
-        stripped = text.rstrip("\n")
-        source = path if len(stripped) >= len(text) - 1 else stripped.encode("utf-8")   # blank lines at the end
-        text = stripped
-    return read_numbers(source, text, ncol, separator=" ", header=False)
+    """The table through polars; None for anything it cannot vouch for (a comment or blank line,
+    a short or long line, a cell that is not a number), which the line reader then names.
+
+    A file split by single spaces (as the writer writes it) is read as it is: any other spacing
+    there is an empty cell to polars, i.e. NaN, or a parse error. Then, or when the first line
+    holds a tab or a comma, the separators are brought to one space each and polars reads that."""
+    first = text[:text.find("\n")]
+    if "\t" not in first and "," not in first:
+        data = read_numbers(path, text, ncol, separator=" ", header=False)
+        if data is not None and np.all(np.isfinite(data)):
+            return data
+    text = _LINE_EDGE.sub("\n", _SEPARATOR_RUN.sub(" ", text)).strip(" \n")
+    return read_numbers(text.encode("utf-8"), text, ncol, separator=" ", header=False)
 
 
 def _is_float(c: str) -> bool:
