@@ -53,3 +53,23 @@ def test_nis_by_sensor():
     out = nis_by_sensor(rows)
     assert set(out) == {"gnss_position", "gnss_velocity", "magnetometer"}
     assert out["magnetometer"]["mean"] == pytest.approx(3.0, abs=0.3)
+
+
+def test_closed_form_quadratic_form_equals_a_linear_solve():
+    """The 3x3 closed form (adjugate of the correlations) against numpy's LU solve, on
+    covariances spanning 1e-14..1e4 in variance with correlations up to 0.999."""
+    from insfusion.evaluation.consistency import quadratic_form
+    rng = np.random.default_rng(11)
+    n = 2000
+    A = rng.normal(size=(n, 3, 3))
+    C = A @ np.transpose(A, (0, 2, 1)) + 1e-3 * np.eye(3)
+    s = 10.0 ** rng.uniform(-7, 2, size=(n, 3))
+    P = C * s[:, :, None] * s[:, None, :]
+    P[:10] = np.array([[1.0, 0.999, 0.0], [0.999, 1.0, 0.0], [0.0, 0.0, 1.0]]) * 1e-6   # nearly singular
+    e = rng.normal(size=(n, 3)) * s
+    expected = np.einsum("ni,ni->n", e, np.linalg.solve(P, e[..., None])[..., 0])
+    got = quadratic_form(e, P)
+    np.testing.assert_allclose(got, expected, rtol=1e-8)
+    # a d other than 3 takes the solve
+    np.testing.assert_allclose(quadratic_form(e[:, :2], P[:, :2, :2]),
+                               np.einsum("ni,ni->n", e[:, :2], np.linalg.solve(P[:, :2, :2], e[:, :2, None])[..., 0]))

@@ -102,7 +102,7 @@ def rotvec_series(R: np.ndarray) -> np.ndarray:
 def attitude_phi(euler_hat: np.ndarray, euler_true: np.ndarray) -> np.ndarray:
     """phi with C_hat = exp(-[phi x]) C (docs/algorithm.md §0): phi = -log(C_hat C^T)."""
     C_hat, C = dcm_series(euler_hat), dcm_series(euler_true)
-    return -rotvec_series(C_hat @ np.transpose(C, (0, 2, 1)))
+    return -rotvec_series(np.einsum("nij,nkj->nik", C_hat, C, optimize=True))   # C_hat C^T
 
 
 def nav_errors(est: Trajectory, truth: Trajectory, what: str = "solution") -> NavErrors:
