@@ -107,3 +107,14 @@ def test_detect_and_errors(tmp_path):
     r = write(tmp_path, epoch("120000.00", "010325", qual=0), name="nofix.nmea")
     with pytest.raises(DatasetError, match="nofix.nmea: no usable fix"):
         read_nmea(r)
+
+
+def test_gga_with_empty_position_fields_is_no_fix_not_0_0(tmp_path):
+    """pynmea2 reads empty latitude/longitude fields as 0 deg: such a GGA (some receivers send a
+    fix quality with them) must drop its epoch, not put a fix at 0 N 0 E."""
+    empty = [sentence("GPGGA,120001.00,,,,,1,08,0.9,50.0,M,40.0,M,,")]
+    lines = epoch("120000.00", None) + empty + epoch("120002.00", None)
+    ds = read_nmea(write(tmp_path, lines), date=dt.date(2025, 3, 1))
+    assert ds.gnss.t_s.tolist() == [0.0, 2.0]
+    assert np.all(np.abs(np.degrees(ds.gnss.lat_rad) - 63.42) < 1e-6)
+    assert any("1 epoch(s) dropped: GGA with empty latitude or longitude" in n for n in ds.notes)

@@ -86,6 +86,9 @@ def parse_nmea(path: str | Path, *, date: dt.date | None = None):
             if cur is None:
                 continue
             if kind == "GGA":
+                if not (msg.lat and msg.lon):   # empty fields, which pynmea2 reads as 0 deg
+                    cur["gga_no_position"] = True
+                    continue
                 if not (abs(msg.latitude) <= 90.0 and abs(msg.longitude) <= 180.0):
                     raise ValueError("latitude or longitude out of range")     # counted as unparsed
                 cur["gga"] = (msg.latitude, msg.longitude, int(msg.gps_qual or 0), _f(msg.altitude),
@@ -146,9 +149,12 @@ def read_nmea_gnss(path: str | Path, *, date: dt.date | None = None,
     path = Path(path)
     epochs, notes, assumed = parse_nmea(path, date=date)
     rows = []
-    no_fix = no_gga = 0
+    no_fix = no_gga = no_position = 0
     msl = 0
     for e in epochs:
+        if "gga" not in e and e.get("gga_no_position"):
+            no_position += 1
+            continue
         if "gga" not in e:
             no_gga += 1
             continue
@@ -176,6 +182,9 @@ def read_nmea_gnss(path: str | Path, *, date: dt.date | None = None,
     if no_fix:
         notes.append(f"nmea: {path.name}: {no_fix} epoch(s) dropped: no fix (GGA quality 0 or RMC "
                      f"status V)")
+    if no_position:
+        notes.append(f"nmea: {path.name}: {no_position} epoch(s) dropped: GGA with empty latitude or "
+                     f"longitude (no position, whatever its fix quality)")
     if no_gga:
         notes.append(f"nmea: {path.name}: {no_gga} epoch(s) without GGA dropped (no height)")
     if msl:
