@@ -116,6 +116,10 @@ def test_kfgins_13_column_layouts(tmp_path):
     assert any("RMS" in n for n in notes)
     with pytest.raises(DatasetError, match="std must be positive"):   # forced the other way
         read_gnss_file(q, layout="kfgins")
+    r = tmp_path / "g13c.txt"   # a huge velocity std (no velocity, in effect): its RMS must not overflow to inf
+    r.write_text("100.0 30.0 114.0 20.0 -1.5 0.5 0.1 0.01 0.02 0.03 1e200 1e200 2e200\n")
+    sv = read_gnss_file(r)[6]
+    assert abs(sv[0] / (1e200 * math.sqrt(2.0)) - 1.0) < 1e-12
 
 
 def test_kfgins_7_column_gnss_and_nav_yaw(tmp_path):

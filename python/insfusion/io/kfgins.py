@@ -209,8 +209,9 @@ def read_gnss_file(path: str | Path, layout: str = "auto"):
         vel, std = (a, b) if layout == "kfgins" else (b, a)
         vstd = d[:, 10:13]
         _check_std(path, "velocity", vstd)
-        std_v = np.sqrt(np.mean(vstd ** 2, axis=1))
-        if np.any(np.ptp(vstd, axis=1) > 1e-12 * np.maximum(1.0, np.max(vstd, axis=1))):
+        largest = np.max(vstd, axis=1)
+        std_v = largest * np.sqrt(np.mean((vstd / largest[:, None]) ** 2, axis=1))   # RMS, no overflow
+        if np.any(np.ptp(vstd, axis=1) > 1e-12 * np.maximum(1.0, largest)):
             notes.append(f"kf-gins: GNSS {path.name}: per-axis velocity std differ; kept as their "
                          f"RMS (the dataset has one velocity std)")
         notes.append(f"kf-gins: GNSS {path.name}: 13 columns, layout "
