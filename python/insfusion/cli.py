@@ -27,7 +27,8 @@ def _add_config_options(p: argparse.ArgumentParser, default_preset: str | None =
 
 def _run_config(args, ds) -> tuple[Config, str]:
     """A run's configuration: --config or --preset when given; otherwise preset paper with the
-    sensor settings the log itself carries (a KF-GINS YAML's imunoise); and where it came from."""
+    sensor settings the log itself carries (a KF-GINS YAML's imunoise, a PX4 log's EKF2
+    parameters); and where it came from."""
     if args.config or args.preset:
         return _config_from_args(args), ""
     base = Config.preset("paper")
@@ -130,7 +131,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("input", metavar="INPUT")
     p.add_argument("--out", required=True, metavar="DIR")
     _add_config_options(p, None, "named configuration preset (default: paper, with the sensor settings the log "
-                                 "carries: a KF-GINS configuration's imunoise)")
+                                 "carries: a KF-GINS configuration's imunoise, a PX4 log's EKF2 noise parameters)")
     p.add_argument("--engine", choices=["cpp", "reference"], default="cpp",
                    help="cpp (default) or the NumPy reference (slow; same outputs)")
     p.add_argument("--mounting-rpy-deg", type=float, nargs=3, metavar=("ROLL", "PITCH", "YAW"),

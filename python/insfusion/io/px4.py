@@ -24,6 +24,8 @@ What is read, and how it is converted:
   timestamp - timestamp_time_relative`), so `start_time_utc` is good to the receiver's
   latency (milliseconds).
 - Lever arm: `EKF2_GPS_POS_XYZ - EKF2_IMU_POS_XYZ` (body FRD, m) from the log's parameters.
+- Sensor settings: EKF2's noise parameters as `Dataset.sensor_settings` (io/px4_settings.py),
+  which `insfusion run` uses when no preset or configuration is given.
 """
 from __future__ import annotations
 
@@ -36,6 +38,7 @@ import numpy as np
 from ..dataset import AttitudeSeries, Dataset, GnssData, ImuData, MagData, clipped_axes
 from ._common import (UTC, DatasetError, apply_mounting, fmt_vec, mounting_matrix,
                       q_normalize, rate_line)
+from .px4_settings import settings_from_ekf2
 
 TOPICS = ["sensor_combined", "vehicle_imu", "vehicle_gps_position", "sensor_gps",
           "vehicle_magnetometer", "sensor_mag", "vehicle_attitude", "sensor_selection"]
@@ -424,9 +427,10 @@ def read_px4(path: str | Path, *, imu_topic: str = "auto", gps_topic: str = "aut
         notes.append(f"px4: log message at t = {(m.timestamp - t0_us) * 1e-6:.3f} s: "
                      f"{m.log_level_str()} {m.message}")
 
+    settings, settings_source = settings_from_ekf2(params)
     ds = Dataset(imu=imu, start_time_utc=start, gnss=gnss, mag=mag, lever_arm_b_m=lever,
                  source=str(path), notes=notes, orientation=orientation,
-                 start_time_assumed=assumed)
+                 start_time_assumed=assumed, sensor_settings=settings, sensor_settings_source=settings_source)
     if mounting_rpy_deg is not None:
         apply_mounting(ds, mounting_matrix(f"{path}", mounting_rpy_deg), "px4",
                        f"mounting_rpy_deg = {tuple(mounting_rpy_deg)}")
