@@ -8,43 +8,52 @@
 #include <variant>
 
 #include "convert.hpp"
+#include "insfusion/delayed_fixes.hpp"
 
 namespace insfusion::py_bind {
 
 namespace {
 
 using AnyNavigator =
-    std::variant<Navigator<StateLayout<false, false, false>>, Navigator<StateLayout<true, false, false>>,
-                 Navigator<StateLayout<false, true, false>>, Navigator<StateLayout<true, true, false>>,
-                 Navigator<StateLayout<false, false, true>>, Navigator<StateLayout<true, false, true>>,
-                 Navigator<StateLayout<false, true, true>>, Navigator<StateLayout<true, true, true>>>;
+    std::variant<DelayedFixNavigator<StateLayout<false, false, false>>, DelayedFixNavigator<StateLayout<true, false, false>>,
+                 DelayedFixNavigator<StateLayout<false, true, false>>, DelayedFixNavigator<StateLayout<true, true, false>>,
+                 DelayedFixNavigator<StateLayout<false, false, true>>, DelayedFixNavigator<StateLayout<true, false, true>>,
+                 DelayedFixNavigator<StateLayout<false, true, true>>, DelayedFixNavigator<StateLayout<true, true, true>>>;
 
-/// The navigator and the layout it was made for.
+/// The navigator (late GNSS fixes accepted up to its delay, §8d) and the layout it was made for.
 struct StreamingNavigator {
   AnyNavigator engine;
   LayoutFlags layout;
 
+  /// f(DelayedFixNavigator&): the pushes and what the delay buffer knows.
   template <typename Fn>
   decltype(auto) visit(Fn&& f) {
     return std::visit(std::forward<Fn>(f), engine);
   }
   template <typename Fn>
-  decltype(auto) visit(Fn&& f) const {
+  decltype(auto) visit_buffer(Fn&& f) const {
     return std::visit(std::forward<Fn>(f), engine);
+  }
+  /// f(const Navigator&): the state.
+  template <typename Fn>
+  decltype(auto) visit(Fn&& f) const {
+    return std::visit([&](const auto& buffer) -> decltype(auto) { return f(buffer.current()); }, engine);
   }
 };
 
-StreamingNavigator make_navigator(const py::object& params_obj, const py::object& init_obj, double t0_s) {
+StreamingNavigator make_navigator(const py::object& params_obj, const py::object& init_obj, double t0_s,
+                                  double gnss_delay_s) {
   const FilterParams params = params_from_py(params_obj);
   InitialState s = initial_from_py(init_obj, params.layout);
   s.t_s = t0_s;
   return with_layout(params.layout, [&](auto layout) {
-    return StreamingNavigator{AnyNavigator(Navigator<decltype(layout)>(params, s)), params.layout};
+    return StreamingNavigator{AnyNavigator(DelayedFixNavigator<decltype(layout)>(params, s, gnss_delay_s)),
+                              params.layout};
   });
 }
 
 py::array_t<double> records_to_py(const StreamingNavigator& n) {
-  return n.visit([](const auto& nav) {
+  return n.visit_buffer([](const auto& nav) {
     py::array_t<double> out({py::ssize_t(nav.num_records()), py::ssize_t(kInnovationCols)});
     auto r = out.mutable_unchecked<2>();
     for (int i = 0; i < nav.num_records(); ++i) {
@@ -79,8 +88,10 @@ auto estimate(Get get) {
 void bind_navigator(py::module_& m) {
   py::class_<StreamingNavigator>(m, "Navigator",
                                  "Streaming navigator on raw IMU increments (docs/algorithm.md §8), for the state "
-                                 "layout of the parameters (§0.1).")
-      .def(py::init(&make_navigator), py::arg("params"), py::arg("init"), py::arg("t0_s"))
+                                 "layout of the parameters (§0.1); GNSS fixes up to gnss_delay_s late are fused "
+                                 "at their own time (§8d).")
+      .def(py::init(&make_navigator), py::arg("params"), py::arg("init"), py::arg("t0_s"),
+           py::arg("gnss_delay_s") = 0.0)
       .def("push_imu",
            [](StreamingNavigator& n, double t_s, const Float64Array& dtheta_b, const Float64Array& dvel_b,
               double var_att, double var_vel) {
@@ -163,6 +174,9 @@ void bind_navigator(py::module_& m) {
         return n.visit([](const auto& nav) { return nav.covariance_repairs(); });
       })
       .def_property_readonly("queued", [](const StreamingNavigator& n) { return n.visit([](const auto& nav) { return nav.queued(); }); })
+      .def_property_readonly("late_fixes", [](const StreamingNavigator& n) {
+        return n.visit_buffer([](const auto& nav) { return nav.replays(); });
+      }, "How many GNSS fixes arrived after the state time and were fused at theirs (docs/algorithm.md §8d).")
       .def("last_innovations", &records_to_py, "Records (R,10) left by the last push call.");
 }
 

@@ -3,7 +3,7 @@ find_package(doctest REQUIRED)
 add_executable(insfusion_tests
   test_main.cpp test_earth.cpp test_rotation.cpp test_jacobians.cpp test_kalman.cpp
   test_navigator.cpp test_schuler.cpp test_no_allocation.cpp test_rts.cpp test_covariance_health.cpp
-  test_covariance_interval.cpp)
+  test_covariance_interval.cpp test_delayed_fixes.cpp)
 target_link_libraries(insfusion_tests PRIVATE insfusion doctest::doctest)
 add_test(NAME insfusion_tests COMMAND insfusion_tests)
 

@@ -1,5 +1,6 @@
 // The per-sample path allocates nothing: every operator new is counted while the batch
-// driver runs over a log with GNSS and magnetometer updates.
+// driver runs over a log with GNSS and magnetometer updates, and while the late-fix navigator
+// (§8d) replays.
 #include <doctest/doctest.h>
 
 #include <atomic>
@@ -8,6 +9,7 @@
 #include <vector>
 
 #include "insfusion/batch.hpp"
+#include "insfusion/delayed_fixes.hpp"
 
 namespace {
 std::atomic<bool> g_counting{false};
@@ -74,4 +76,38 @@ TEST_CASE("run_batch makes no heap allocation") {
   SUBCASE("15 states") { run_counting_allocations(LayoutFlags{}); }
   SUBCASE("27 states, magnetometer in auto mode") { run_counting_allocations(LayoutFlags{true, true, true}); }
   SUBCASE("27 states, covariance interval of 0.1 s (§8c)") { run_counting_allocations(LayoutFlags{true, true, true}, 0.1); }
+}
+
+TEST_CASE("the late-fix navigator makes no heap allocation after its construction (§8d)") {
+  using L = StateLayout<true, true, false>;
+  InitialState init;
+  init.nav.lat_rad = 0.8;
+  init.nav.height_m = 10.0;
+  init.P0 = CovarianceMatrix::Identity(L::kSize, L::kSize) * 1e-6;
+  FilterParams params;
+  params.noise.gyro_white_rad_s = 1e-3;
+  params.noise.accel_white_m_s2 = 0.05;
+  params.layout = LayoutFlags{true, true, false};
+  params.covariance_interval_s = 0.1;
+  DelayedFixNavigator<L> nav(params, init, 0.11);
+  g_allocations = 0;
+  g_counting = true;
+  for (int k = 1; k <= 3000; ++k) {
+    const double t = 0.01 * k;
+    if (k % 100 == 60) {   // the fix of 0.1 s ago
+      GnssFix f;
+      f.t_s = t - 0.1;
+      f.lat_rad = 0.8;
+      f.height_m = 10.0;
+      f.vel_n = Vec3::Zero();
+      f.std_ned_m = Vec3::Constant(2.0);
+      f.std_vel_m_s = Vec3::Constant(0.2);
+      nav.push_gnss(f);
+    }
+    nav.push_mag(MagSample{t, Vec3(17e-6, 0.0, 48e-6), Vec3(17e-6, 0.0, 48e-6)});
+    nav.push_imu(t, Vec3::Zero(), Vec3(0.0, 0.0, -9.81 * 0.01));
+  }
+  g_counting = false;
+  CHECK(nav.replays() == 30);
+  CHECK(g_allocations.load() == 0);
 }

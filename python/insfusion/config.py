@@ -120,6 +120,9 @@ class GnssSpec:
     velocity_markov_time_s: float = _num(60.0, 0.0, lo_open=True,
                                          doc="correlation time of that part")
     output_velocity: bool = _flag(True, "the receiver reports a velocity with each fix")
+    delay_s: float = _num(0.0, 0.0, 1.0, doc="streaming Navigator: a fix may arrive this long after its measurement "
+                          "time and is still fused at that time (docs/algorithm.md §8d); batch runs fuse every fix "
+                          "at its time anyway")
 
     @property
     def std_n_m(self) -> float:

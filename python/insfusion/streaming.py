@@ -8,6 +8,10 @@ A sample with a non-finite value (a sensor glitch, a NaN the driver passed on) i
 counted by reason in `dropped` (a GNSS fix with a non-finite velocity keeps its position); the
 next IMU sample then spans the gap, as after a dropout. Time going backwards is the caller's
 error and raises ValueError.
+
+A GNSS fix pushed after the IMU has passed its time (the receiver's latency) is fused at its own
+time when it is at most [gnss] delay_s late (docs/algorithm.md §8d; `late_fixes` counts them),
+else recorded as stale.
 """
 from __future__ import annotations
 
@@ -48,7 +52,7 @@ class Navigator:
         init = InitialState(lat_rad=lat_rad, lon_rad=lon_rad, height_m=height_m,
                             vel_n_m_s=np.asarray(vel_ned_m_s, float), q_nb=quat_from_euler(np.asarray(euler_rad, float)),
                             P0=P0)
-        self._core = _core.Navigator(params, init, float(t0_s))
+        self._core = _core.Navigator(params, init, float(t0_s), gnss_delay_s=self.config.gnss.delay_s)
         self._start_time_utc = start_time_utc or dt.datetime.now(dt.timezone.utc)
         self._field_refresh_s = field_refresh_s
         self._field_t_s = -math.inf
