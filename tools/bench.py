@@ -7,8 +7,9 @@ position and velocity at 1 Hz.
 Prints, each the median of --runs runs (whole processes: of 3), for the preset's filter (paper:
 the default 21 states; paper15: the report's 15): (a) the C++ batch throughput (engine call only,
 inputs prepared once); (b) Python streaming, one call per sample (push_imu, push_mag, push_gnss),
-on the first --prefix-s seconds; (c) the NumPy reference on the same prefix; (d) `insfusion
-simulate` and `insfusion run` of the 30-minute dataset folder as whole processes; (e) Monte
+over the whole run, and its cost per call above the batch engine's; (c) the NumPy reference on
+the first --prefix-s seconds; (d) `insfusion simulate` and `insfusion run` of the 30-minute
+dataset folder as whole processes; (e) Monte
 Carlo throughput (`run_study`: simulate, filter, evaluate) on all cores; (f) the peak resident
 memory of this process. The machine is described in the output. Uses the installed package.
 """
@@ -55,11 +56,15 @@ def _machine() -> str:
 
 
 def _python_streaming_epochs_per_s(config, ds, k: int, runs: int) -> float:
-    """(b): the streaming Navigator fed sample by sample, as a user's loop would."""
+    """(b): the streaming Navigator fed sample by sample over the first k IMU samples, as a user's
+    loop would; the samples are sliced into rows first (a driver hands them over one by one)."""
     inputs = prepare(ds, config)
     init = inputs.init
-    gnss, mag = inputs.gnss, inputs.mag
-    t_imu, gyro, accel = ds.imu.t_s[:k], ds.imu.gyro_rad_s[:k], ds.imu.accel_m_s2[:k]
+    t_imu = ds.imu.t_s[:k].tolist()
+    gyro = list(np.ascontiguousarray(ds.imu.gyro_rad_s[:k]))
+    accel = list(np.ascontiguousarray(ds.imu.accel_m_s2[:k]))
+    mag = [(r[0], np.ascontiguousarray(r[1:4]), np.ascontiguousarray(r[4:7])) for r in inputs.mag]
+    gnss = [(r[0], r[1], r[2], r[3], r[4:7].copy(), r[7:10].copy(), r[10]) for r in inputs.gnss]
     rates = []
     for _ in range(runs):
         nav = insfusion.Navigator(config, t0_s=t_imu[0], lat_rad=init.lat_rad, lon_rad=init.lon_rad,
@@ -70,12 +75,12 @@ def _python_streaming_epochs_per_s(config, ds, k: int, runs: int) -> float:
         t0 = time.perf_counter()
         for i in range(1, k):
             t = t_imu[i]
-            while ig < len(gnss) and gnss[ig, 0] <= t:
+            while ig < len(gnss) and gnss[ig][0] <= t:
                 g = gnss[ig]
-                nav.push_gnss(g[0], g[1], g[2], g[3], vel_ned_m_s=g[4:7], std_ned_m=g[7:10], std_vel_m_s=g[10])
+                nav.push_gnss(g[0], g[1], g[2], g[3], vel_ned_m_s=g[4], std_ned_m=g[5], std_vel_m_s=g[6])
                 ig += 1
-            while im < len(mag) and mag[im, 0] <= t:
-                nav.push_mag(mag[im, 0], mag[im, 1:4], model_n_T=mag[im, 4:7])
+            while im < len(mag) and mag[im][0] <= t:
+                nav.push_mag(mag[im][0], mag[im][1], model_n_T=mag[im][2])
                 im += 1
             nav.push_imu(t, gyro[i], accel[i])
         rates.append((k - 1) / (time.perf_counter() - t0))
@@ -144,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     short.gnss = inputs.gnss[inputs.gnss[:, 0] <= inputs.imu[k - 1, 0]]
     short.mag = inputs.mag[inputs.mag[:, 0] <= inputs.imu[k - 1, 0]]
     ref_times = _time_engine(short, "reference", max(1, min(args.runs, 3)))
-    streaming = _python_streaming_epochs_per_s(config, ds, k, max(1, min(args.runs, 3)))
+    streaming = _python_streaming_epochs_per_s(config, ds, n, max(1, min(args.runs, 3)))
     with tempfile.TemporaryDirectory() as tmp:
         cli = [sys.executable, "-m", "insfusion"]
         folder = str(Path(tmp) / "ds")
@@ -164,6 +169,8 @@ def main(argv: list[str] | None = None) -> int:
         "cpp_batch_epochs_per_s": n / statistics.median(cpp_times),
         "cpp_batch_seconds_median": statistics.median(cpp_times),
         "python_streaming_epochs_per_s": streaming,
+        # above the batch engine's time per epoch, per call (one IMU and one magnetometer call an epoch)
+        "python_streaming_overhead_us_per_call": (1.0 / streaming - statistics.median(cpp_times) / n) / 2 * 1e6,
         "numpy_reference_epochs_per_s": k / statistics.median(ref_times),
         "numpy_reference_epochs": k,
         "cli_simulate_30min_s": simulate_s,
@@ -178,7 +185,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{config.filter.covariance_interval_s:g} s")
     print(f"(a) C++ batch:                {result['cpp_batch_epochs_per_s']:12,.0f} epochs/s "
           f"({n} epochs in {result['cpp_batch_seconds_median']:.3f} s, median of {args.runs})")
-    print(f"(b) Python streaming:         {streaming:12,.0f} epochs/s (one call per sample, {k} epochs)")
+    print(f"(b) Python streaming:         {streaming:12,.0f} epochs/s (one call per sample, {n} epochs; "
+          f"{result['python_streaming_overhead_us_per_call']:.2f} us per call above the batch engine)")
     print(f"(c) NumPy reference:          {result['numpy_reference_epochs_per_s']:12,.0f} epochs/s ({k} epochs)")
     print(f"(d) insfusion simulate 30 min: {simulate_s:11.2f} s, insfusion run: {run_s:.2f} s (whole processes)")
     print(f"(e) Monte Carlo:              {montecarlo:12.1f} runs of 30 min per minute on {os.cpu_count()} cores")

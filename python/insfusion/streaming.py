@@ -53,21 +53,19 @@ class Navigator:
                             vel_n_m_s=np.asarray(vel_ned_m_s, float), q_nb=quat_from_euler(np.asarray(euler_rad, float)),
                             P0=P0)
         self._core = _core.Navigator(params, init, float(t0_s), gnss_delay_s=self.config.gnss.delay_s)
+        self._push_imu_rates, self._push_mag = self._core.push_imu_rates, self._core.push_mag
         self._start_time_utc = start_time_utc or dt.datetime.now(dt.timezone.utc)
         self._field_refresh_s = field_refresh_s
         self._field_t_s = -math.inf
         self._field_n_T = np.zeros(3)
         self.dropped: dict[str, int] = {}
 
-    def _push(self, reason: str, push, *args) -> None:
-        """push(*args): the core refuses a non-finite number with a ValueError and changes nothing;
-        such a sample is dropped and counted under reason, any other refusal raised."""
-        try:
-            push(*args)
-        except ValueError:
-            if all(np.all(np.isfinite(np.asarray(a, float))) for a in args if a is not None):
-                raise
-            self._count(reason)
+    def _refused(self, reason: str, args: tuple) -> None:
+        """After the core refused args with a ValueError (it changes nothing then): a sample with
+        a non-finite number is dropped and counted under reason; any other refusal is raised."""
+        if all(np.all(np.isfinite(np.asarray(a, float))) for a in args if a is not None):
+            raise
+        self._count(reason)
 
     def _count(self, reason: str) -> None:
         self.dropped[reason] = self.dropped.get(reason, 0) + 1
@@ -76,8 +74,11 @@ class Navigator:
                  var_vel_m2_s2: float = 0.0) -> None:
         """Mean rates over (previous t, t_s]; the optional variances per axis are what this interval's
         increments may be off by beyond the noise model (docs/algorithm.md §8, e.g. a clipped sample)."""
-        self._push("imu: a non-finite time, rate or variance", self._core.push_imu_rates, t_s, gyro_rad_s,
-                   accel_m_s2, var_att_rad2, var_vel_m2_s2)
+        try:   # the hot path: one call into the core, nothing else (README, Speed)
+            self._push_imu_rates(t_s, gyro_rad_s, accel_m_s2, var_att_rad2, var_vel_m2_s2)
+        except ValueError:
+            self._refused("imu: a non-finite time, rate or variance", (t_s, gyro_rad_s, accel_m_s2, var_att_rad2,
+                                                                       var_vel_m2_s2))
 
     def push_gnss(self, t_s: float, lat_rad: float, lon_rad: float, height_m: float, vel_ned_m_s=None,
                   std_ned_m=None, std_vel_m_s: float | None = None) -> None:
@@ -90,8 +91,11 @@ class Navigator:
         if vel is not None and not (np.all(np.isfinite(vel)) and np.all(np.isfinite(std_vel))):
             self._count("gnss: a non-finite velocity or velocity 1-sigma (the position used)")
             vel = std_vel = None
-        self._push("gnss: a non-finite time, position or position 1-sigma", self._core.push_gnss,
-                   t_s, lat_rad, lon_rad, height_m, std, vel, std_vel)
+        args = (t_s, lat_rad, lon_rad, height_m, std, vel, std_vel)
+        try:
+            self._core.push_gnss(*args)
+        except ValueError:
+            self._refused("gnss: a non-finite time, position or position 1-sigma", args)
 
     def push_mag(self, t_s: float, field_b_T, model_n_T=None) -> None:
         if not math.isfinite(t_s):
@@ -104,8 +108,10 @@ class Navigator:
                                              float).reshape(3)
                 self._field_t_s = t_s
             model_n_T = self._field_n_T
-        self._push("magnetometer: a non-finite time, field or model field", self._core.push_mag, t_s, field_b_T,
-                   model_n_T)
+        try:
+            self._push_mag(t_s, field_b_T, model_n_T)
+        except ValueError:
+            self._refused("magnetometer: a non-finite time, field or model field", (t_s, field_b_T, model_n_T))
 
     def __getattr__(self, name):
         # time_s, lat_rad, lon_rad, height_m, vel_n_m_s, q_nb, euler_rad, biases, covariance, ...
