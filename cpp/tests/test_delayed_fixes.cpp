@@ -7,37 +7,12 @@
 #include <deque>
 
 #include "insfusion/delayed_fixes.hpp"
+#include "slow_turn.hpp"
 
 using namespace insfusion;
+using namespace insfusion::slow_turn;
 
 namespace {
-
-constexpr double kLat = 0.9, kHeight = 200.0, kDt = 0.01, kT0 = 100.0;
-
-template <class L>
-InitialState start(const Mat3& C_nb) {
-  InitialState init;
-  init.t_s = kT0;
-  init.nav.lat_rad = kLat;
-  init.nav.height_m = kHeight;
-  init.nav.q_nb = Quat(C_nb);
-  typename L::Vec sig = L::Vec::Constant(1e-6);
-  sig.template head<15>() << Vec3::Constant(3.0), Vec3::Constant(0.3), Vec3::Constant(0.01), Vec3::Constant(3e-3),
-      Vec3::Constant(0.08);
-  init.P0 = sig.cwiseProduct(sig).asDiagonal();
-  return init;
-}
-
-FilterParams params_with(double covariance_interval_s, const LayoutFlags& layout) {
-  FilterParams p;
-  p.noise.gyro_white_rad_s = 1.7e-3;
-  p.noise.accel_white_m_s2 = 0.05;
-  p.noise.gyro_markov_sigma_rad_s = 7e-4;
-  p.noise.accel_markov_sigma_m_s2 = 0.03;
-  p.covariance_interval_s = covariance_interval_s;
-  p.layout = layout;
-  return p;
-}
 
 GnssFix fix_at(double t, int k) {
   GnssFix f;
@@ -92,7 +67,7 @@ void check_same(const Navigator<L>& a, const Navigator<L>& b) {
 template <class L>
 void late_equals_on_time(const LayoutFlags& layout, double covariance_interval_s) {
   const Mat3 C_nb = dcm_from_euler(Vec3(0.02, -0.01, 0.5));
-  const FilterParams params = params_with(covariance_interval_s, layout);
+  const FilterParams params = params_with(covariance_interval_s, false, layout);
   Navigator<L> on_time(params, start<L>(C_nb));
   DelayedFixNavigator<L> late(params, start<L>(C_nb), 0.11);
   CHECK(drive(on_time, C_nb, 0) == 6);
@@ -118,7 +93,7 @@ TEST_CASE("fixes pushed 110 ms late leave the state of fixes pushed on time (§8
 TEST_CASE("a fix later than the reach is stale; a delay of 0 is the plain navigator (§8d)") {
   using L = StateLayout<false, false, false>;
   const Mat3 C_nb = dcm_from_euler(Vec3(0.0, 0.0, 0.5));
-  const FilterParams params = params_with(0.0, {});
+  const FilterParams params = params_with(0.0, false, {});
   DelayedFixNavigator<L> nav(params, start<L>(C_nb), 0.0);
   Navigator<L> plain(params, start<L>(C_nb));
   CHECK(drive(nav, C_nb, 11) == 0);     // every fix stale
