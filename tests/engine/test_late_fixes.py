@@ -32,19 +32,19 @@ def _stream(config, ds, inputs, delay_s: float, late_s: float):
                               mag_calibrated=ds.mag.calibrated)
     m, t_imu = inputs.mag, ds.imu.t_s
     g = inputs.gnss[inputs.gnss[:, 0] <= t_imu[-1] - 0.1 - 1e-6]   # the fixes that reach it before the end, late or not
-    ig = im = used = 0
+    ig = im = reported = 0
     for i in range(1, t_imu.size):
         while ig < len(g) and g[ig, 0] + late_s <= t_imu[i] + 1e-9:
             r = g[ig]
             nav.push_gnss(r[0], r[1], r[2], r[3], vel_ned_m_s=r[4:7], std_ned_m=r[7:10], std_vel_m_s=r[10])
             rec = nav.last_innovations()
-            used += int(np.sum((rec[:, 1] == 0) & (rec[:, 2] == 1))) if late_s > 0 else 0
+            reported += int(np.sum(rec[:, 1] == 0)) if late_s > 0 else 0   # its position record
             ig += 1
         while im < len(m) and m[im, 0] <= t_imu[i]:
             nav.push_mag(m[im, 0], m[im, 1:4], model_n_T=m[im, 4:7])
             im += 1
         nav.push_imu(t_imu[i], ds.imu.gyro_rad_s[i], ds.imu.accel_m_s2[i])
-    return nav, used
+    return nav, reported
 
 
 def _position_error_m(nav, ds) -> float:
@@ -56,11 +56,11 @@ def _position_error_m(nav, ds) -> float:
 def test_fixes_100_ms_late_end_where_fixes_on_time_end(case):
     config, ds, inputs = case
     on_time, _ = _stream(config, ds, inputs, delay_s=0.11, late_s=0.0)
-    late, used = _stream(config, ds, inputs, delay_s=0.11, late_s=0.10)
+    late, reported = _stream(config, ds, inputs, delay_s=0.11, late_s=0.10)
     n_fixes = int(np.sum(inputs.gnss[:, 0] <= ds.imu.t_s[-1] - 0.1 - 1e-6))
     assert on_time.late_fixes == 0
     assert late.late_fixes == n_fixes          # every fix, the one at t_0 included
-    assert used >= n_fixes - 2                 # each late push reports its fix (used unless gated)
+    assert reported == n_fixes                 # each late push returns its fix's record, t_0's too
     assert abs(late.lat_rad - on_time.lat_rad) * 6.4e6 < 1e-6
     assert abs(late.height_m - on_time.height_m) < 1e-6
     np.testing.assert_allclose(late.vel_n_m_s, on_time.vel_n_m_s, atol=1e-9)

@@ -71,11 +71,7 @@ class DelayedFixNavigator {
     const bool from_newer = before(newer_, newer_at_start_);
     if (!(delay_s_ > 0.0) || !(fix.t_s < now_.time_s() - tol) || !(from_newer || before(older_, older_at_start_))) {
       now_.push_gnss(fix);   // on time, or later than the copies reach: as the Navigator does (stale)
-      Input in;
-      in.kind = Input::Kind::kGnss;
-      in.t_s = fix.t_s;
-      in.fix = fix;
-      keep(in);
+      keep(Input::of(fix));
       return;
     }
     Navigator<L> restored = from_newer ? newer_ : older_;
@@ -84,21 +80,14 @@ class DelayedFixNavigator {
     const std::size_t start = from_newer ? newer_at_ : 0;
     late_ = true;
     num_late_ = 0;
+    collect_records_of(fix);   // a fix at t_0 is applied by its push
     for (std::size_t i = start; i < inputs_.size(); ++i) {
       if (i == newer_at_ && !from_newer) newer_ = now_;   // the newer copy again, now with the fix
       replay(inputs_[i]);
-      for (int r = 0; r < now_.num_records(); ++r) {
-        const InnovationRecord& rec = now_.record(r);
-        const bool gnss = rec.kind == MeasurementKind::kGnssPosition || rec.kind == MeasurementKind::kGnssVelocity;
-        if (gnss && rec.t_s == fix.t_s && num_late_ < int(late_records_.size())) late_records_[num_late_++] = rec;
-      }
+      collect_records_of(fix);
     }
     if (!from_newer && newer_at_ == inputs_.size()) newer_ = now_;   // the newer copy was the state itself
-    Input in;
-    in.kind = Input::Kind::kGnss;
-    in.t_s = fix.t_s;
-    in.fix = fix;
-    inputs_.insert(inputs_.begin() + static_cast<std::ptrdiff_t>(start), in);   // replayed first from now on
+    inputs_.insert(inputs_.begin() + static_cast<std::ptrdiff_t>(start), Input::of(fix));   // replayed first from now on
     if (start < newer_at_ || (start == newer_at_ && !from_newer)) ++newer_at_;
     ++replays_;
   }
@@ -120,7 +109,23 @@ class DelayedFixNavigator {
     double var_att = 0.0, var_vel = 0.0;
     GnssFix fix;
     MagSample mag;
+    static Input of(const GnssFix& f) {
+      Input in;
+      in.kind = Kind::kGnss;
+      in.t_s = f.t_s;
+      in.fix = f;
+      return in;
+    }
   };
+
+  /// The late fix's records among those of the navigator's last push.
+  void collect_records_of(const GnssFix& fix) {
+    for (int r = 0; r < now_.num_records(); ++r) {
+      const InnovationRecord& rec = now_.record(r);
+      const bool gnss = rec.kind == MeasurementKind::kGnssPosition || rec.kind == MeasurementKind::kGnssVelocity;
+      if (gnss && rec.t_s == fix.t_s && num_late_ < int(late_records_.size())) late_records_[num_late_++] = rec;
+    }
+  }
 
   void keep(const Input& in) {
     if (!(delay_s_ > 0.0)) return;
