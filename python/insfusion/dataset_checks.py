@@ -59,7 +59,7 @@ def _check_field(source: str, f: Field, a, n: int | None) -> int:
 
 
 def _rows(a: np.ndarray) -> np.ndarray:
-    return a.reshape(a.shape[0], -1).astype(float)
+    return a.reshape(a.shape[0], int(np.prod(a.shape[1:]))).astype(float)   # also with no rows
 
 
 def _check_finite(source: str, f: Field, a: np.ndarray) -> None:

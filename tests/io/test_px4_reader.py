@@ -225,3 +225,20 @@ def test_a_corrupt_imu_stamp_is_found_by_its_neighbours():
     assert stamps_near_their_neighbours(t).all()
     bad[0] += 2 ** 40                            # at the ends too
     assert not stamps_near_their_neighbours(bad)[0]
+
+
+def test_a_gnss_topic_with_no_usable_fix_is_an_error_naming_it(fmuv5_ulg):
+    with pytest.raises(DatasetError, match=r"topic vehicle_gps_position: none of its 19 fixes is usable "
+                                           r"\(19 with fix_type < 9\); min_fix_type="):
+        read_px4(fmuv5_ulg, min_fix_type=9)
+
+
+def test_an_empty_gnss_in_memory_gets_a_clear_error_not_a_crash(fmu):
+    """No fix at all and no initial state: said so (the checks used to fail reshaping 0 rows)."""
+    import dataclasses
+    import insfusion
+    g = fmu.gnss
+    empty = dataclasses.replace(g, **{f.name: getattr(g, f.name)[:0] for f in dataclasses.fields(g)
+                                      if isinstance(getattr(g, f.name), np.ndarray)})
+    with pytest.raises(DatasetError, match="no initial state and no GNSS fix to start from"):
+        insfusion.run(dataclasses.replace(fmu, gnss=empty))

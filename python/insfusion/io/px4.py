@@ -368,6 +368,9 @@ def read_px4(path: str | Path, *, imu_topic: str = "auto", gps_topic: str = "aut
                          + ((" (external)" if ext[0] else " (internal)") if ext else ""))
         tm = _stamp_us(d, name, notes)
         ok = np.all(np.isfinite(field_ga), axis=1)
+        if not ok.any():
+            raise DatasetError(f"{path}: topic {name}: none of its {ok.size} samples is finite; "
+                               f"mag_topic=\"none\" runs without the magnetometer")
         if not ok.all():
             notes.append(f"px4: {int((~ok).sum())} {name} samples dropped: not finite")
         order = np.argsort(tm[ok], kind="stable")
@@ -481,6 +484,10 @@ def _read_gps(path, name, d, min_fix_type, rel, delay_s, notes):
         keep &= ~rep
     else:
         utc = None
+    if not keep.any():   # a GNSS topic with nothing to navigate by is the log's problem, not a quiet INS-only run
+        raise DatasetError(f"{path}: topic {name}: none of its {m} fixes is usable ("
+                           + ("; ".join(why) if why else "no finite latitude, longitude and height")
+                           + f"); min_fix_type= (now {min_fix_type}) admits weaker fixes")
     if why:
         notes.append(f"px4: {name}: fixes dropped: " + "; ".join(why))
     vel = np.full((m, 3), math.nan)
