@@ -60,7 +60,7 @@ def read_table(path: str | Path, allowed: tuple[int, ...], what: str) -> np.ndar
     first = first_line.group() if first_line else ""
     ncol = len(first.replace(",", " ").split())
     if first[:1] not in "#%" and ncol in allowed:
-        data = _read_table_fast(path, text, ncol)
+        data = _read_table_fast(path, text, first, ncol)
         if data is not None and np.all(np.isfinite(data)):
             return data
     rows = []
@@ -98,14 +98,14 @@ _SEPARATOR_RUN = re.compile(r"[ \t,\r]+")
 _LINE_EDGE = re.compile(r" ?\n ?")
 
 
-def _read_table_fast(path: Path, text: str, ncol: int) -> np.ndarray | None:
+def _read_table_fast(path: Path, text: str, first: str, ncol: int) -> np.ndarray | None:
     """The table through polars; None for anything it cannot vouch for (a comment or blank line,
     a short or long line, a cell that is not a number), which the line reader then names.
 
     A file split by single spaces (as the writer writes it) is read as it is: any other spacing
-    there is an empty cell to polars, i.e. NaN, or a parse error. Then, or when the first line
-    holds a tab or a comma, the separators are brought to one space each and polars reads that."""
-    first = text[:text.find("\n")]
+    there is an empty cell to polars, i.e. NaN, or a parse error. Then, or when the first data
+    line `first` holds a tab or a comma, the separators are brought to one space each and polars
+    reads that."""
     if "\t" not in first and "," not in first:
         data = read_numbers(path, text, ncol, separator=" ", header=False)
         if data is not None and np.all(np.isfinite(data)):

@@ -48,7 +48,9 @@ def settings_from_ekf2(params: dict) -> tuple[dict | None, str]:
 
     take(imu, "gyro_white_deg_s", "EKF2_GYR_NOISE", math.degrees)
     take(imu, "accel_white_m_s2", "EKF2_ACC_NOISE", float)
-    random_walk_sigma = lambda q: math.sqrt(q * q * step_s * BIAS_TIME_S / 2.0)   # noqa: E731
+    def random_walk_sigma(q: float) -> float:   # the Gauss-Markov sigma of EKF2's density q^2 dt
+        return math.sqrt(q * q * step_s * BIAS_TIME_S / 2.0)
+
     take(imu, "gyro_markov_sigma_deg_s", "EKF2_GYR_B_NOISE", lambda q: math.degrees(random_walk_sigma(q)))
     take(imu, "accel_markov_sigma_m_s2", "EKF2_ACC_B_NOISE", random_walk_sigma)
     take(imu, "gyro_bias_deg_s", "EKF2_GBIAS_INIT", math.degrees)
