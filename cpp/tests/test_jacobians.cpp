@@ -406,19 +406,18 @@ TEST_CASE_TEMPLATE("F X over the navigation rows' nonzero columns equals the den
   error_model_jacobians<L>(nav_of(t), t.f_b, t.omega_ib_b, noise(), mag_errors(), F, G);
   const typename L::Mat X = L::Mat::Random();
   const typename L::Mat dense = F * X;
-  const typename L::Mat fast = error_model_times<L::kSize, kBaseStates, L::kHasScaleFactors ? 6 : 0>(F, X);
+  const typename L::Mat fast = error_model_times<L::kSize, kBaseStates, L::kDynamicsTrail>(F, X);
   CHECK((fast - dense).cwiseAbs().maxCoeff() <= 1e-14 * dense.cwiseAbs().maxCoeff());
 }
 
 TEST_CASE_TEMPLATE("Phi and Phi P Phi^T + Qd through F's structure equal the dense products", L, LAYOUTS) {
-  constexpr int kTrail = L::kHasScaleFactors ? 6 : 0;
   const Truth t;
   typename L::Mat F;
   typename L::NoiseInput G;
   error_model_jacobians<L>(nav_of(t), t.f_b, t.omega_ib_b, noise(), mag_errors(), F, G);
   const double T = 0.1;   // a covariance interval (§8c): (F T)^2 matters
   const typename L::Mat dense_phi = transition_matrix(F, T, true);
-  const typename L::Mat phi = second_order_transition<L::kSize, kBaseStates, kTrail>(F, T);
+  const typename L::Mat phi = second_order_transition<L::kSize, kBaseStates, L::kDynamicsTrail>(F, T);
   CHECK((phi - dense_phi).cwiseAbs().maxCoeff() <= 1e-14 * dense_phi.cwiseAbs().maxCoeff());
   CHECK((0.5 * (F * T) * (F * T)).cwiseAbs().maxCoeff() > 1e-9);   // the second-order term is not negligible here
   const typename L::Mat A = L::Mat::Random();
@@ -427,6 +426,6 @@ TEST_CASE_TEMPLATE("Phi and Phi P Phi^T + Qd through F's structure equal the den
   typename L::Mat expected = P0;
   kalman_predict(expected, dense_phi, typename L::Mat(0.5 * (dense_phi * Q * dense_phi.transpose() + Q)));
   typename L::Mat P = P0;
-  kalman_predict_trapezoidal<L::kSize, kBaseStates, kTrail>(P, phi, Q);
+  kalman_predict_trapezoidal<L::kSize, kBaseStates, L::kDynamicsTrail>(P, phi, Q);
   CHECK((P - expected).cwiseAbs().maxCoeff() <= 1e-13 * expected.cwiseAbs().maxCoeff());
 }

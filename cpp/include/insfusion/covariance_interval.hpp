@@ -65,9 +65,8 @@ void propagate_over_interval(typename L::Mat& P, typename L::Mat& F, typename L:
   typename L::Mat Q = block_process_noise<L>(G, qc, T);
   Q.diagonal().template segment<3>(L::kAtt).array() += sums.var_att;
   Q.diagonal().template segment<3>(L::kVel).array() += sums.var_vel;
-  constexpr int kTrail = L::kHasScaleFactors ? 6 : 0;   // F's structure (kalman.hpp error_model_times)
-  kalman_predict_trapezoidal<L::kSize, kBaseStates, kTrail>(
-      P, second_order_transition<L::kSize, kBaseStates, kTrail>(F, T), Q);
+  kalman_predict_trapezoidal<L::kSize, kBaseStates, L::kDynamicsTrail>(
+      P, second_order_transition<L::kSize, kBaseStates, L::kDynamicsTrail>(F, T), Q);
   sums.t_P_s = t_s;
   sums.dtheta_b.setZero();
   sums.dvel_b.setZero();

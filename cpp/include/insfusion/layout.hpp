@@ -25,6 +25,9 @@ struct StateLayout {
   static constexpr int kGyroScale = ScaleFactors ? kBaseStates + 3 * (MagBias + FieldError) : kAbsent;
   static constexpr int kAccelScale = ScaleFactors ? kGyroScale + 3 : kAbsent;
   static constexpr int kSize = kBaseStates + 3 * (MagBias + FieldError) + 6 * ScaleFactors;
+  // F's navigation rows reach the base states and these last columns (the scale blocks), no others
+  // (kalman.hpp error_model_times' Lead = kBaseStates, Trail = kDynamicsTrail).
+  static constexpr int kDynamicsTrail = 6 * ScaleFactors;
 
   // Noise inputs (§4): white gyro and accelerometer noise, then one driving noise per
   // Gauss-Markov block, in state order: the noise of the block at state index i is at i - 3.

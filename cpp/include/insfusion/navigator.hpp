@@ -388,13 +388,12 @@ void Navigator<L>::propagate(const Vec3& dtheta_raw_b, const Vec3& dvel_raw_b, d
   StateMat Q = block_process_noise<L>(G_, qc_, dt);
   Q.diagonal().template segment<3>(L::kAtt).array() += var_att;
   Q.diagonal().template segment<3>(L::kVel).array() += var_vel;
-  constexpr int kTrail = L::kHasScaleFactors ? 6 : 0;   // F's structure (kalman.hpp error_model_times)
   if (params_.second_order_phi) {
-    const StateMat Phi = second_order_transition<L::kSize, kBaseStates, kTrail>(F_, dt);
-    kalman_predict_trapezoidal<L::kSize, kBaseStates, kTrail>(P_, Phi, Q);
+    const StateMat Phi = second_order_transition<L::kSize, kBaseStates, L::kDynamicsTrail>(F_, dt);
+    kalman_predict_trapezoidal<L::kSize, kBaseStates, L::kDynamicsTrail>(P_, Phi, Q);
     if (tape_) tape_->set_transition(Phi, P_);
   } else {
-    kalman_predict_first_order<L::kSize, kBaseStates, kTrail>(P_, F_, dt, Q);
+    kalman_predict_first_order<L::kSize, kBaseStates, L::kDynamicsTrail>(P_, F_, dt, Q);
     if (tape_) tape_->set_transition(transition_matrix(F_, dt, false), P_);
   }
 }
