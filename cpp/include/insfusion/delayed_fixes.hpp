@@ -39,25 +39,14 @@ class DelayedFixNavigator {
                 double var_vel = 0.0) {
     late_ = false;
     now_.push_imu(t_k, dtheta_raw_b, dvel_raw_b, var_att, var_vel);
-    Input in;
-    in.kind = Input::Kind::kImu;
-    in.t_s = t_k;
-    in.dtheta_b = dtheta_raw_b;
-    in.dvel_b = dvel_raw_b;
-    in.var_att = var_att;
-    in.var_vel = var_vel;
-    keep(in);
+    keep(Input::imu(t_k, dtheta_raw_b, dvel_raw_b, var_att, var_vel));
     if (delay_s_ > 0.0 && now_.time_s() - newer_.time_s() >= 1.5 * delay_s_) move_copies();
   }
 
   void push_mag(const MagSample& sample) {
     late_ = false;
     now_.push_mag(sample);
-    Input in;
-    in.kind = Input::Kind::kMag;
-    in.t_s = sample.t_s;
-    in.mag = sample;
-    keep(in);
+    keep(Input::of(sample));
   }
 
   void push_gnss(const GnssFix& fix) {
@@ -94,7 +83,6 @@ class DelayedFixNavigator {
 
   const Navigator<L>& current() const { return now_; }
   double time_s() const { return now_.time_s(); }
-  double delay_s() const { return delay_s_; }
   /// The records left by the last push call (a late fix: its own, from the replay).
   int num_records() const { return late_ ? num_late_ : now_.num_records(); }
   const InnovationRecord& record(int i) const { return late_ ? late_records_.at(i) : now_.record(i); }
@@ -109,11 +97,27 @@ class DelayedFixNavigator {
     double var_att = 0.0, var_vel = 0.0;
     GnssFix fix;
     MagSample mag;
+    static Input imu(double t_k, const Vec3& dtheta, const Vec3& dvel, double var_att, double var_vel) {
+      Input in;
+      in.t_s = t_k;
+      in.dtheta_b = dtheta;
+      in.dvel_b = dvel;
+      in.var_att = var_att;
+      in.var_vel = var_vel;
+      return in;
+    }
     static Input of(const GnssFix& f) {
       Input in;
       in.kind = Kind::kGnss;
       in.t_s = f.t_s;
       in.fix = f;
+      return in;
+    }
+    static Input of(const MagSample& m) {
+      Input in;
+      in.kind = Kind::kMag;
+      in.t_s = m.t_s;
+      in.mag = m;
       return in;
     }
   };
