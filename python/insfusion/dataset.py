@@ -109,6 +109,28 @@ class AttitudeSeries:
 
 
 @dataclass
+class PeerSeries:
+    """One quantity another estimator logged beside the sensors: (N, 3) values at t_s, NaN where
+    the log marks a component invalid, with their (N, 3) 1-sigma when the log gives it."""
+    t_s: np.ndarray
+    value: np.ndarray
+    std: np.ndarray | None = None
+
+
+@dataclass
+class PeerEstimate:
+    """Another estimator's solution carried by the log (PX4's EKF2, a ROS robot's wheel
+    odometry): a second opinion to compare with, never fused. Each quantity is optional; the
+    attitude, when the log has one, is Dataset.orientation."""
+    source: str
+    position_llh: PeerSeries | None = None        # lat, lon (rad), ellipsoidal height (m); std N, E, D (m)
+    velocity_ned_m_s: PeerSeries | None = None
+    velocity_body_m_s: PeerSeries | None = None   # body FRD (a wheel odometry's twist)
+    gyro_bias_rad_s: PeerSeries | None = None     # body FRD, measured minus true (as ours)
+    accel_bias_m_s2: PeerSeries | None = None
+
+
+@dataclass
 class Dataset:
     imu: ImuData
     start_time_utc: dt.datetime
@@ -121,6 +143,7 @@ class Dataset:
     notes: list[str] = field(default_factory=list)   # what a reader converted or dropped
     # optional, filled by the readers in insfusion.io (not stored in a dataset folder):
     orientation: AttitudeSeries | None = None   # an attitude the log carries (see AttitudeSeries)
+    peer: PeerEstimate | None = None            # another estimator's solution in the log (see PeerEstimate)
     C_b_imu: np.ndarray | None = None           # IMU-to-body rotation the reader applied (None: none)
     start_time_assumed: bool = False            # True when the log gave no UTC time (see notes)
     # sensor settings the log itself carries, as configuration tables ({"imu": {...}}), and where

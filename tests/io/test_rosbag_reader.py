@@ -243,3 +243,23 @@ def test_not_a_bag(tmp_path):
     p.write_bytes(b"#ROSBAG V9.9\nnonsense")
     with pytest.raises(DatasetError, match="x.bag"):
         read_rosbag(p)
+
+
+def test_husky_wheel_odometry_kept_as_peer(husky):
+    """/husky_velocity_controller/odom: twist in base_link (REP 105), FLU -> FRD, 1-sigma from
+    its covariance (0.001 m^2/s^2 on x and y in this bag), never fused."""
+    v = husky.peer.velocity_body_m_s
+    assert 3900 <= v.t_s.size <= 3952 and np.all(np.diff(v.t_s) > 0)
+    assert 0.5 < np.mean(v.value[:, 0]) < 1.5                     # forward, about 1 m/s
+    np.testing.assert_allclose(v.std[:, 0], math.sqrt(0.001))
+    assert any("wheel odometry kept as Dataset.peer" in n for n in husky.notes)
+
+
+def test_odometry_in_another_frame_is_not_compared():
+    from insfusion.io.ros_odometry import odometry_peer
+    notes = []
+    V = np.array([[1.0, 0.2, 0.0, 0.01, 0.01, 0.01]])
+    assert odometry_peer(np.zeros(1), V, "/odom", {"wheel_frame"}, "base_link", notes) is None
+    assert "not base_link" in notes[0]
+    peer = odometry_peer(np.zeros(1), V, "/odom", {"/base_link"}, "base_link", notes)
+    np.testing.assert_allclose(peer.velocity_body_m_s.value, [[1.0, -0.2, 0.0]])   # FLU y -> FRD -y

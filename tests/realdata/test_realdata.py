@@ -4,6 +4,7 @@ Each log is read, aligned without a given initial state and run; numbers are com
 the references the logs carry: PX4's own vehicle_attitude (EKF2, a peer: never used to align)
 and the Husky IMU's own orientation. Skipped when the shared data folder is missing."""
 import dataclasses
+import json
 import math
 from pathlib import Path
 
@@ -237,8 +238,31 @@ def test_cli_run_writes_solution_and_summary(tmp_path, name, extra):
     assert "IMU:" in summary and "Hz" in summary and "alignment:" in summary
     assert "GNSS position:" in summary
     assert "IMU white noise measured on the data" in summary
+    # the log's own second opinion: EKF2's attitude, vertical velocity and biases (these bench
+    # logs have no EKF2 global position), the Husky's wheel odometry and its IMU's orientation
+    peer = {(r["group"], r["quantity"]): r
+            for r in json.loads((report / "peer_comparison.json").read_text())["rows"]}
+    assert "Against the log's own estimate" in text and (report / "peer.png").stat().st_size > 10_000
+    if name in (CUBE, FMU):
+        assert {("velocity", "down"), ("gyro bias", "z"), ("accel bias", "x")} <= set(peer)
+        # roll and pitch agree with EKF2's to its own sub-degree level on a still or hand-shaken board
+        assert peer[("attitude", "roll")]["rms"] < 1.0 and peer[("attitude", "pitch")]["rms"] < 1.0
     if name == HUSKY:
+        assert peer[("body velocity", "x")]["samples"] > 3000 and ("attitude", "roll") in peer
         # the consumer preset's IMU is ~15x quieter than this one: the measured noise is used
         assert "IMU white noise used" in summary and "WARNING" not in summary
     if name == CUBE:
         assert "the attitude never used it" in summary and "NOT USABLE" in summary
+
+
+def test_husky_forward_speed_against_its_wheel_odometry(husky_bag):
+    """The Husky drives at about 1 m/s; with the default preset our velocity in the body agrees
+    with the wheel odometry's forward speed to a few tenths of a m/s on average and the lateral
+    one stays small (a heading error would turn forward speed into lateral)."""
+    from insfusion.evaluation.peer_comparison import peer_differences
+    from insfusion.io.rosbag import HUSKY_TEST1_MOUNTING_RPY_DEG, read_rosbag
+    ds = read_rosbag(husky_bag, mounting_rpy_deg=HUSKY_TEST1_MOUNTING_RPY_DEG)
+    rows = {(d.group, d.quantity): d.row() for d in peer_differences(insfusion.run(ds), ds)}
+    assert np.mean(ds.peer.velocity_body_m_s.value[:, 0]) > 0.5          # it does drive forward
+    assert abs(rows[("body velocity", "x")]["mean"]) < 0.3
+    assert rows[("body velocity", "y")]["rms"] < 0.6

@@ -1,6 +1,7 @@
 """A report for a run without a truth (a real log): report.md with PNG figures of the track
 against the GNSS fixes, the attitude and its +-3 sigma, the bias estimates with +-3 sigma, the
-innovations with +-3 sqrt(S), and the run's summary. Written by `insfusion run --report DIR`."""
+innovations with +-3 sqrt(S), the run's summary and, when the log carries another estimator's
+solution, ours against it (evaluation/peer_report.py). Written by `insfusion run --report DIR`."""
 from __future__ import annotations
 
 import math
@@ -11,6 +12,8 @@ import numpy as np
 from ..dataset import Dataset
 from ..solution import RAD_S_TO_DEG_H, Solution
 from .errors import ned_difference
+from .peer_comparison import peer_differences
+from .peer_report import peer_section, peer_source
 from .report import _plt, label_time_axes, plot_innovations, save_figure
 
 
@@ -77,6 +80,9 @@ def write_run_report(solution: Solution, ds: Dataset, folder: str | Path, summar
              "## Attitude and bias estimates with the filter's ±3σ", "", "![attitude](attitude_biases.png)", ""]
     if has_innovations:
         lines += ["## GNSS innovations with ±3√S", "", "![innovations](innovations.png)", ""]
+    rows = peer_differences(solution, ds)
+    if rows:
+        lines += peer_section(rows, peer_source(ds), float(traj.t_s[0]), folder)
     final = {"roll": solution.std_euler_rad[-1, 0], "pitch": solution.std_euler_rad[-1, 1],
              "heading": solution.std_euler_rad[-1, 2]}
     lines += ["Final 1-sigma: " + ", ".join(f"{k} {math.degrees(v):.3f} deg" for k, v in final.items())

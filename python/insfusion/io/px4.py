@@ -18,7 +18,8 @@ What is read, and how it is converted:
   PX4 selected (`sensor_selection.mag_device_id`) when it can be told, else instance 0; failing
   that the raw `sensor_mag` (uncalibrated) with a note.
 - `vehicle_attitude` (EKF2's `q`, Hamilton w-x-y-z, FRD body to NED) is kept as
-  `Dataset.orientation`: a peer's estimate to compare with, never used for alignment.
+  `Dataset.orientation`: a peer's estimate to compare with, never used for alignment; EKF2's
+  position, velocity and biases as `Dataset.peer` (io/px4_estimate.py).
 - Time: PX4 stamps are microseconds since boot. t_s = 0 is the first IMU sample; the UTC of
   boot comes from the GNSS `time_utc_usec` (the median over the fixes of `time_utc_usec -
   timestamp - timestamp_time_relative`), so `start_time_utc` is good to the receiver's
@@ -38,10 +39,12 @@ import numpy as np
 from ..dataset import AttitudeSeries, Dataset, GnssData, ImuData, MagData, clipped_axes
 from ._common import (UTC, DatasetError, apply_mounting, fmt_vec, mounting_matrix,
                       q_normalize, rate_line)
+from .px4_estimate import ekf2_estimate
 from .px4_settings import settings_from_ekf2
 
 TOPICS = ["sensor_combined", "vehicle_imu", "vehicle_gps_position", "sensor_gps",
-          "vehicle_magnetometer", "sensor_mag", "vehicle_attitude", "sensor_selection"]
+          "vehicle_magnetometer", "sensor_mag", "vehicle_attitude", "sensor_selection",
+          "vehicle_local_position", "estimator_sensor_bias", "estimator_selector_status"]
 GAUSS_TO_TESLA = 1e-4
 RELATIVE_TIMESTAMP_INVALID = 2147483647   # PX4's marker for "no accelerometer sample"
 
@@ -430,9 +433,10 @@ def read_px4(path: str | Path, *, imu_topic: str = "auto", gps_topic: str = "aut
         notes.append(f"px4: log message at t = {(m.timestamp - t0_us) * 1e-6:.3f} s: "
                      f"{m.log_level_str()} {m.message}")
 
+    peer = ekf2_estimate(topics, _stamp_us, rel, topics.get((gps_name, 0)) if gps_name else None, notes)
     settings, settings_source = settings_from_ekf2(params)
     ds = Dataset(imu=imu, start_time_utc=start, gnss=gnss, mag=mag, lever_arm_b_m=lever,
-                 source=str(path), notes=notes, orientation=orientation,
+                 source=str(path), notes=notes, orientation=orientation, peer=peer,
                  start_time_assumed=assumed, sensor_settings=settings, sensor_settings_source=settings_source)
     if mounting_rpy_deg is not None:
         apply_mounting(ds, mounting_matrix(f"{path}", mounting_rpy_deg), "px4",

@@ -11,6 +11,8 @@ What is read (topics found by message type when not named; see `read_rosbag`):
 - `sensor_msgs/MagneticField`: `magnetic_field` (T).
 - a GNSS velocity `geometry_msgs/TwistStamped` or `TwistWithCovarianceStamped` (ENU, m/s, as
   nmea_navsat_driver's `vel` and ublox's `fix_velocity`), attached to the nearest fix.
+- `nav_msgs/Odometry` (wheel odometry): its twist kept as `Dataset.peer`, for comparison only
+  (io/ros_odometry.py).
 
 Conventions converted: ROS bodies are forward-left-up (FLU) and the world east-north-up (REP
 103/105); ours are FRD and NED. Vectors: v_FRD = diag(1, -1, -1) v_FLU. Orientation:
@@ -35,6 +37,7 @@ import numpy as np
 from ..dataset import AttitudeSeries, Dataset, GnssData, ImuData, InitialState, MagData
 from ._common import (C_FRD_FLU, C_NED_ENU, UTC, DatasetError, C_from_q, datetime_from_ns,
                       euler_from_C, fmt_vec, mounting_matrix, q_from_C, rate_line)
+from .ros_odometry import ODOMETRY_TYPE, odometry_peer, odometry_row
 
 IMU_TYPE = "sensor_msgs/msg/Imu"
 FIX_TYPE = "sensor_msgs/msg/NavSatFix"
@@ -92,6 +95,7 @@ def _cov_ok(cov) -> bool:
 
 def read_rosbag(path: str | Path, *, imu_topic: str | None = None, fix_topic: str | None = None,
                 mag_topic: str | None = None, gnss_velocity_topic: str | None = None,
+                odometry_topic: str | None = None,
                 mounting_rpy_deg=None, mag_mounting_rpy_deg=None, base_frame: str = "base_link",
                 use_header_stamp: bool = True, seed_initial: bool = False,
                 start_time_utc: dt.datetime | None = None,
@@ -104,7 +108,8 @@ def read_rosbag(path: str | Path, *, imu_topic: str | None = None, fix_topic: st
     Husky test bag: HUSKY_TEST1_MOUNTING_RPY_DEG = (90, 0, -90)). mag_mounting_rpy_deg: the same
     for a magnetometer in another frame (default: the IMU's rotation when the frame_id matches).
     seed_initial: fill Dataset.initial from the first fix and the IMU's own orientation.
-    lever_arm_b_m: GNSS antenna in the body (FRD, m); bags rarely say, default zero."""
+    lever_arm_b_m: GNSS antenna in the body (FRD, m); bags rarely say, default zero. odometry_topic:
+    the nav_msgs/Odometry topic kept for comparison (default the busiest)."""
     from rosbags.highlevel import AnyReader
 
     path = Path(path)
@@ -133,8 +138,9 @@ def read_rosbag(path: str | Path, *, imu_topic: str | None = None, fix_topic: st
         vel_c = _pick(path, conns, TWIST_TYPES, "gnss_velocity", gnss_velocity_topic, notes,
                       predicate=lambda t: bool(GNSS_VEL_NAME.search(t)) or
                       (fix_ns is not None and t == f"{fix_ns}/vel"))
+        odom_c = _pick(path, conns, (ODOMETRY_TYPE,), "odometry", odometry_topic, notes)
         tf_c = [c for c in conns if c.msgtype == TF_TYPE]
-        used = {c.topic for c in imu_c + fix_c + mag_c + vel_c + tf_c}
+        used = {c.topic for c in imu_c + fix_c + mag_c + vel_c + odom_c + tf_c}
         for topic, mtype, count in sorted({(c.topic, c.msgtype, c.msgcount) for c in conns}):
             if topic not in used:
                 notes.append(f"ros: topic {topic} ({mtype}, {count} messages) not used")
@@ -143,9 +149,9 @@ def read_rosbag(path: str | Path, *, imu_topic: str | None = None, fix_topic: st
             notes.append(f"ros: twist topic(s) {', '.join(ignored_twists)} not taken as GNSS "
                          f"velocity (name it with gnss_velocity_topic= if one is)")
 
-        imu_rows, fix_rows, mag_rows, vel_rows, transforms = [], [], [], [], {}
-        frames = {"imu": set(), "mag": set()}
-        want = imu_c + fix_c + mag_c + vel_c + tf_c
+        imu_rows, fix_rows, mag_rows, vel_rows, odom_rows, transforms = [], [], [], [], [], {}
+        frames = {"imu": set(), "mag": set(), "odometry": set()}
+        want = imu_c + fix_c + mag_c + vel_c + odom_c + tf_c
         for c, bag_ns, raw in _messages(path, reader, want):
             try:
                 msg = reader.deserialize(raw, c.msgtype)
@@ -177,6 +183,9 @@ def read_rosbag(path: str | Path, *, imu_topic: str | None = None, fix_topic: st
                 ctype = int(msg.position_covariance_type)
                 fix_rows.append((t_ns, bag_ns, msg.latitude, msg.longitude, msg.altitude,
                                  int(msg.status.status), ctype, cov[0], cov[4], cov[8]))
+            elif c in odom_c:
+                frames["odometry"].add(msg.child_frame_id)
+                odom_rows.append(odometry_row(msg, t_ns, bag_ns))
             elif c in mag_c:
                 frames["mag"].add(msg.header.frame_id)
                 f = msg.magnetic_field
@@ -349,8 +358,12 @@ def read_rosbag(path: str | Path, *, imu_topic: str | None = None, fix_topic: st
     lever = np.zeros(3) if lever_arm_b_m is None else np.asarray(lever_arm_b_m, dtype=float)
     notes.append(f"ros: GNSS lever arm {fmt_vec(lever)} m (body FRD; "
                  f"{'given by the caller' if lever_arm_b_m is not None else 'the bag does not say'})")
+    peer = None
+    if odom_rows:
+        ot, _, OV, _ = _stamped_rows(odom_rows, f"ros: {odom_c[0].topic}", notes)
+        peer = odometry_peer(rel(ot), OV, odom_c[0].topic, frames["odometry"], base_frame, notes)
     ds = Dataset(imu=imu, start_time_utc=start, gnss=gnss, mag=mag, lever_arm_b_m=lever,
-                 source=str(bag), notes=notes, orientation=orientation,
+                 source=str(bag), notes=notes, orientation=orientation, peer=peer,
                  C_b_imu=None if C_v_imu is None else C_b_imu, start_time_assumed=assumed)
     if seed_initial:
         _seed_initial(ds, imu_topic_name)
