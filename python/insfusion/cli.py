@@ -56,7 +56,7 @@ def cmd_run(args) -> int:
     options = {}
     if args.mounting_rpy_deg is not None:
         options["mounting_rpy_deg"] = tuple(args.mounting_rpy_deg)
-    ds = load(args.input, read_truth=False, **options)
+    ds = load(args.input, read_truth=False, force=args.force, **options)
     config, config_note = _run_config(args, ds)
     if args.noise_from_data:
         import dataclasses
@@ -77,7 +77,8 @@ def cmd_run(args) -> int:
     # summary.txt: what was read (rates, gaps, conversions and drops: the reader's notes), then
     # how the run started and what the filter used and rejected
     run_lines = ([config_note] if config_note else []) + solution.notes[len(ds.notes):]
-    summary = [describe(ds), "", f"run (engine {args.engine}, configuration {config.name}):"]
+    forced = [n for n in ds.notes if n.startswith("WARNING (--force)")]
+    summary = forced + ([""] if forced else []) + [describe(ds), "", f"run (engine {args.engine}, configuration {config.name}):"]
     summary += [f"  - {line}" for line in run_lines]
     (Path(args.out) / "summary.txt").write_text("\n".join(summary) + "\n", encoding="utf-8")
     if args.report:
@@ -85,7 +86,7 @@ def cmd_run(args) -> int:
         print(f"wrote {write_run_report(solution, ds, args.report, chr(10).join(summary))}")
     print(f"wrote {path} ({solution.trajectory.t_s.size} epochs, engine {args.engine}) and "
           f"{Path(args.out) / 'summary.txt'}")
-    for line in run_lines:
+    for line in forced + run_lines:
         print(f"  {line}")
     return 0
 
@@ -150,6 +151,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--smooth", action="store_true",
                    help="also write smoothed.csv (the columns of solution.csv) from the fixed-interval "
                         "smoother over the whole log")
+    p.add_argument("--force", action="store_true",
+                   help="run on data that cannot be navigated (PX4: an IMU covering less than half of its "
+                        "time, a GNSS or magnetometer topic with nothing usable) with a warning at the top "
+                        "of the summary, instead of refusing it")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("magcal", help="fit the magnetometer's hard and soft iron to a log (writes CAL.toml)")

@@ -198,6 +198,11 @@ def test_an_imu_logged_at_a_fraction_of_its_rate_is_refused(cubeorange_ulg, monk
     with pytest.raises(DatasetError, match=r"topic sensor_combined: 65 samples at 9.98 Hz integrate over .* "
                                            r"9[0-9] % of the motion is not in the log"):
         read_px4(cubeorange_ulg)
+    forced = read_px4(cubeorange_ulg, force=True)          # --force: the same words, as a warning
+    assert forced.imu.t_s.size == 65
+    warning = [n for n in forced.notes if n.startswith("WARNING (--force)")]
+    assert len(warning) == 1 and "95 % of the motion is not in the log" in warning[0]
+    assert "not to be trusted" in warning[0]
 
 
 def test_gnss_fixes_are_taken_at_the_logs_ekf2_gps_delay(cubeorange_ulg, cube):
@@ -231,6 +236,33 @@ def test_a_gnss_topic_with_no_usable_fix_is_an_error_naming_it(fmuv5_ulg):
     with pytest.raises(DatasetError, match=r"topic vehicle_gps_position: none of its 19 fixes is usable "
                                            r"\(19 with fix_type < 9\); min_fix_type="):
         read_px4(fmuv5_ulg, min_fix_type=9)
+    forced = read_px4(fmuv5_ulg, min_fix_type=9, force=True)
+    assert forced.gnss is None and forced.mag is not None
+    assert any(n.startswith("WARNING (--force)") and "none of its 19 fixes" in n and "without GNSS" in n
+               for n in forced.notes)
+
+
+def test_run_force_puts_the_warning_at_the_top_of_the_summary(fmuv5_ulg, tmp_path, monkeypatch, capsys):
+    """A magnetometer topic with no finite sample: refused (exit status 2, one line naming the
+    topic); with --force the run goes without it and the summary's first line says why."""
+    import insfusion.io.px4 as px4
+    from insfusion.cli import main
+    topics = px4._topics
+
+    def no_field(ulog):
+        out = topics(ulog)
+        for (name, _), data in out.items():
+            if name == "vehicle_magnetometer":
+                for i in range(3):
+                    data[f"magnetometer_ga[{i}]"] = np.full(len(data["timestamp"]), np.nan)
+        return out
+    monkeypatch.setattr(px4, "_topics", no_field)
+    assert main(["run", str(fmuv5_ulg), "--out", str(tmp_path / "a")]) == 2
+    assert "topic vehicle_magnetometer: none of its" in capsys.readouterr().err
+    assert main(["run", str(fmuv5_ulg), "--out", str(tmp_path / "b"), "--force"]) == 0
+    first = (tmp_path / "b" / "summary.txt").read_text().splitlines()[0]
+    assert first.startswith("WARNING (--force)") and "vehicle_magnetometer" in first
+    assert "without the magnetometer" in first
 
 
 def test_an_empty_gnss_in_memory_gets_a_clear_error_not_a_crash(fmu):

@@ -130,14 +130,16 @@ def _call(reader, where: str, *args, **options):
 
 
 def load(path: str | Path, *, format: str | None = None, nmea: str | Path | None = None,
-         read_truth: bool = True, **options) -> Dataset:
+         read_truth: bool = True, force: bool = False, **options) -> Dataset:
     """Read any supported input into a Dataset, detecting the format unless `format` is given.
 
     options go to the format's reader (e.g. mounting_rpy_deg for a ROS bag, gps_week for
     KF-GINS); an option the reader does not take is an error. nmea: a file of NMEA sentences
     whose fixes replace the dataset's GNSS (placed by their UTC times). read_truth=False skips
     a truth that comes beside the data (a dataset's truth.csv, a KF-GINS .nav found beside the
-    IMU file or named by truthpath), which a run does not need."""
+    IMU file or named by truthpath), which a run does not need. force: the PX4 reader's refusals of
+    data that cannot be navigated become warnings in the notes (io/px4.py `refuse`); the other
+    readers have none of that kind."""
     p = Path(path)
     fmt = format or detect_format(p)
     if fmt not in FORMATS:
@@ -148,7 +150,7 @@ def load(path: str | Path, *, format: str | None = None, nmea: str | Path | None
         ds = read_dataset(p, read_truth)
     elif fmt == "px4":
         from .px4 import read_px4
-        ds = _call(read_px4, str(p), p, **options)
+        ds = _call(read_px4, str(p), p, force=force, **options)
     elif fmt == "rosbag":
         from .rosbag import read_rosbag
         ds = _call(read_rosbag, str(p), p, **options)

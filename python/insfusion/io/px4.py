@@ -93,7 +93,7 @@ def _integral_dt_s(values: np.ndarray) -> np.ndarray:
     return v * 1e-6
 
 
-def _read_sensor_combined(path, d, notes):
+def _read_sensor_combined(path, d, notes, force):
     _require(path, "sensor_combined", d, ["timestamp", "gyro_rad[0]", "accelerometer_m_s2[0]"])
     t_us = np.asarray(d["timestamp"], dtype=np.int64)
     gyro = _vec(d, "gyro_rad")
@@ -118,7 +118,7 @@ def _read_sensor_combined(path, d, notes):
             keep &= ~zero
             notes.append(f"px4: {int(zero.sum())} sensor_combined samples dropped: "
                          f"gyro_integral_dt = 0")
-        _check_coverage(path, "sensor_combined", t_us[~zero], idt[~zero])
+        _check_coverage(path, "sensor_combined", t_us[~zero], idt[~zero], force, notes)
         steps = np.diff(t_us) * 1e-6
         lost = np.flatnonzero(steps > 1.5 * idt[1:])
         if lost.size:
@@ -137,7 +137,16 @@ def _read_sensor_combined(path, d, notes):
 MIN_IMU_COVERAGE = 0.5   # the share of the logged time the IMU samples must integrate over
 
 
-def _check_coverage(path, topic: str, t_us: np.ndarray, integral_dt_s: np.ndarray) -> None:
+def refuse(message: str, force: bool, notes: list[str], forced: str) -> None:
+    """Data that cannot be navigated: a DatasetError, or with force (insfusion run --force) a
+    warning the summary puts first, saying what the run does instead (forced)."""
+    if not force:
+        raise DatasetError(message)
+    notes.append(f"WARNING (--force): {message}. Forced: {forced}")
+
+
+def _check_coverage(path, topic: str, t_us: np.ndarray, integral_dt_s: np.ndarray, force: bool,
+                    notes: list[str]) -> None:
     """A strapdown INS needs the motion: when the samples integrate over less than
     MIN_IMU_COVERAGE of the time they span (a topic logged at a fraction of the sensor's rate,
     each sample holding only its own few milliseconds), the data cannot carry one."""
@@ -145,11 +154,12 @@ def _check_coverage(path, topic: str, t_us: np.ndarray, integral_dt_s: np.ndarra
     covered = float(np.sum(integral_dt_s[1:]))
     if span > 0 and covered < MIN_IMU_COVERAGE * span:
         rate = (t_us.size - 1) / span
-        raise DatasetError(
+        refuse(
             f"{path}: topic {topic}: {t_us.size} samples at {rate:.3g} Hz integrate over {covered:.3g} s of the "
             f"{span:.3g} s they span ({100 * covered / span:.0f} %; median {np.median(integral_dt_s) * 1e3:.3g} ms "
             f"each): {100 - 100 * covered / span:.0f} % of the motion is not in the log, and no INS can run on it. "
-            f"Expected the IMU at the sensor's rate (PX4: SDLOG_PROFILE with high-rate sensor_combined)")
+            f"Expected the IMU at the sensor's rate (PX4: SDLOG_PROFILE with high-rate sensor_combined)",
+            force, notes, "the run goes on, and its attitude and velocity are not to be trusted")
 
 
 WILD_STAMP_S = 60.0   # no IMU sample lies this far from the stamps around it
@@ -182,7 +192,7 @@ def _clip_axes(d, field, topic, sensor, notes):
     return clipped
 
 
-def _read_vehicle_imu(path, d, notes):
+def _read_vehicle_imu(path, d, notes, force):
     _require(path, "vehicle_imu", d, ["delta_angle[0]", "delta_velocity[0]", "delta_angle_dt",
                                       "delta_velocity_dt"])
     t_us = _stamp_us(d, "vehicle_imu", notes)
@@ -192,7 +202,7 @@ def _read_vehicle_imu(path, d, notes):
     if not keep.all():
         notes.append(f"px4: {int((~keep).sum())} vehicle_imu samples dropped: zero "
                      f"integration interval")
-    _check_coverage(path, "vehicle_imu", t_us[keep], dang_dt[keep])
+    _check_coverage(path, "vehicle_imu", t_us[keep], dang_dt[keep], force, notes)
     gyro = _vec(d, "delta_angle") / np.where(keep, dang_dt, 1.0)[:, None]
     accel = _vec(d, "delta_velocity") / np.where(keep, dvel_dt, 1.0)[:, None]
     gyro_clip = _clip_axes(d, "delta_angle_clipping", "vehicle_imu", "gyro", notes)
@@ -220,7 +230,8 @@ def _pick_instance(topics, name, device_id=None):
 def read_px4(path: str | Path, *, imu_topic: str = "auto", gps_topic: str = "auto",
              mag_topic: str = "auto", mag_instance: int | None = None,
              min_fix_type: int = 3, mounting_rpy_deg=None,
-             start_time_utc: dt.datetime | None = None, gps_delay_s: float | None = None) -> Dataset:
+             start_time_utc: dt.datetime | None = None, gps_delay_s: float | None = None,
+             force: bool = False) -> Dataset:
     """Read a PX4 `.ulg` log into a Dataset (see the module docstring for the conversions).
 
     imu_topic: "auto" (vehicle_imu if it is logged at sensor_combined's rate, else
@@ -228,7 +239,10 @@ def read_px4(path: str | Path, *, imu_topic: str = "auto", gps_topic: str = "aut
     "vehicle_gps_position" or "sensor_gps". mag_topic: "auto", "vehicle_magnetometer",
     "sensor_mag" or "none". mounting_rpy_deg: an extra IMU-to-body rotation (roll, pitch, yaw
     of the IMU in the FRD body, degrees) for a board mounted other than PX4 was told. gps_delay_s:
-    the receiver's latency, subtracted from the fixes' stamps (None: the log's EKF2_GPS_DELAY)."""
+    the receiver's latency, subtracted from the fixes' stamps (None: the log's EKF2_GPS_DELAY).
+    force: data that cannot be navigated (an IMU covering less than half of its time, a GNSS or
+    magnetometer topic with nothing usable) become a warning in the notes instead of an error;
+    the topic with nothing usable is left out."""
     from pyulog import ULog
 
     path = Path(path)
@@ -272,10 +286,10 @@ def read_px4(path: str | Path, *, imu_topic: str = "auto", gps_topic: str = "aut
         if (vi if use_vi else sc) is None:
             raise DatasetError(f"{path}: topic {imu_topic} is not in the log")
     if use_vi:
-        t_us, gyro, accel, gyro_clip, accel_clip, imu_name = _read_vehicle_imu(path, vi, notes)
+        t_us, gyro, accel, gyro_clip, accel_clip, imu_name = _read_vehicle_imu(path, vi, notes, force)
         imu_name = f"vehicle_imu instance {vi_inst}"
     else:
-        t_us, gyro, accel, gyro_clip, accel_clip, imu_name = _read_sensor_combined(path, sc, notes)
+        t_us, gyro, accel, gyro_clip, accel_clip, imu_name = _read_sensor_combined(path, sc, notes, force)
     keep = stamps_near_their_neighbours(t_us)
     if not keep.all():
         notes.append(f"px4: {imu_name}: {int(np.sum(~keep))} sample(s) stamped more than {WILD_STAMP_S:g} s from "
@@ -324,7 +338,8 @@ def read_px4(path: str | Path, *, imu_topic: str = "auto", gps_topic: str = "aut
         if gps_delay_s:
             notes.append(f"px4: GNSS fixes taken as measured {gps_delay_s * 1e3:.0f} ms before their stamps ({source}: "
                          "the receiver's latency, as the log's own EKF2 fuses them)")
-        gnss, utc_boot_us = _read_gps(path, gps_name, topics[(gps_name, 0)], min_fix_type, rel, gps_delay_s, notes)
+        gnss, utc_boot_us = _read_gps(path, gps_name, topics[(gps_name, 0)], min_fix_type, rel, gps_delay_s, notes,
+                                      force)
     else:
         notes.append("px4: no GNSS topic (vehicle_gps_position / sensor_gps) in the log")
 
@@ -372,8 +387,10 @@ def read_px4(path: str | Path, *, imu_topic: str = "auto", gps_topic: str = "aut
         tm = _stamp_us(d, name, notes)
         ok = np.all(np.isfinite(field_ga), axis=1)
         if not ok.any():
-            raise DatasetError(f"{path}: topic {name}: none of its {ok.size} samples is finite; "
-                               f"mag_topic=\"none\" runs without the magnetometer")
+            refuse(f"{path}: topic {name}: none of its {ok.size} samples is finite; "
+                   f"mag_topic=\"none\" runs without the magnetometer", force, notes,
+                   "the run goes without the magnetometer")
+            break
         if not ok.all():
             notes.append(f"px4: {int((~ok).sum())} {name} samples dropped: not finite")
         order = np.argsort(tm[ok], kind="stable")
@@ -444,7 +461,7 @@ def read_px4(path: str | Path, *, imu_topic: str = "auto", gps_topic: str = "aut
     return ds
 
 
-def _read_gps(path, name, d, min_fix_type, rel, delay_s, notes):
+def _read_gps(path, name, d, min_fix_type, rel, delay_s, notes, force):
     if "latitude_deg" in d:
         lat = np.asarray(d["latitude_deg"], dtype=float)
         lon = np.asarray(d["longitude_deg"], dtype=float)
@@ -489,9 +506,10 @@ def _read_gps(path, name, d, min_fix_type, rel, delay_s, notes):
     else:
         utc = None
     if not keep.any():   # a GNSS topic with nothing to navigate by is the log's problem, not a quiet INS-only run
-        raise DatasetError(f"{path}: topic {name}: none of its {m} fixes is usable ("
-                           + ("; ".join(why) if why else "no finite latitude, longitude and height")
-                           + f"); min_fix_type= (now {min_fix_type}) admits weaker fixes")
+        refuse(f"{path}: topic {name}: none of its {m} fixes is usable ("
+               + ("; ".join(why) if why else "no finite latitude, longitude and height")
+               + f"); min_fix_type= (now {min_fix_type}) admits weaker fixes", force, notes, "the run goes without GNSS")
+        return None, None
     if why:
         notes.append(f"px4: {name}: fixes dropped: " + "; ".join(why))
     vel = np.full((m, 3), math.nan)
