@@ -100,8 +100,9 @@ def _window_stats(t: np.ndarray, x: np.ndarray, width_s: float):
 
 
 def _gnss_motion(ds: Dataset, t0: float, t1: float) -> tuple[float, float]:
-    """(speed, speed change) over [t0, t1] from GNSS: velocity, else displacement over a
-    baseline of at least 2 s; (0, 0) without GNSS."""
+    """(speed, speed change) over [t0, t1] from GNSS: velocity (3-D where the receiver gives the
+    vertical: a multirotor climbing or descending in place is not at rest), else horizontal
+    displacement over a baseline of at least 2 s; (0, 0) without GNSS."""
     g = ds.gnss
     if g is None or g.t_s.size == 0:
         return 0.0, 0.0
@@ -114,8 +115,9 @@ def _gnss_motion(ds: Dataset, t0: float, t1: float) -> tuple[float, float]:
         sv = g.std_vel_m_s[m][good]
         sv = float(np.nanmean(sv)) if np.isfinite(sv).any() else 0.2
         noise = 3.0 * sv / math.sqrt(good.sum())
-        sp = np.hypot(v[good, 0], v[good, 1])
-        mean = float(np.hypot(*v[good, :2].mean(axis=0)))
+        v_known = np.nan_to_num(v[good], nan=0.0)      # a fix without vertical velocity counts its horizontal
+        sp = np.linalg.norm(v_known, axis=1)
+        mean = float(np.linalg.norm(v_known.mean(axis=0)))
         return max(mean - noise, 0.0), max(float(np.ptp(sp)) - 2.0 * noise, 0.0)
     k = np.flatnonzero(m)
     if k.size < 3:

@@ -90,3 +90,24 @@ def test_still_from_the_first_sample():
 
 def test_no_still_window_when_always_moving():
     assert find_still_window(_synthetic(rest_from_s=10.0)) is None
+
+
+def test_a_quiet_imu_while_gnss_says_it_descends_is_not_at_rest():
+    """A multirotor descending steadily at 0.7 m/s holds a quiet IMU with |f| = g, like a vehicle
+    at rest; only the GNSS vertical velocity tells them apart. The window is not taken as rest
+    (which would set the velocity to zero and take the gyro bias from it)."""
+    config = Config.preset("paper")
+    ds = insfusion.simulate(config, mode="urban", seed=2, duration_s=60)
+    i0, _, _, speed = find_still_window(ds)
+    assert ds.imu.t_s[i0] < 1.0 and speed == 0.0                   # the simulated standstill
+    # a receiver's own speed accuracy of 0.05 m/s (PX4's s_variance_m_s in flight): the window's
+    # allowance for noise, 3 sigma / sqrt(fixes), stays well below the descent
+    ds.gnss.std_vel_m_s[:] = 0.05
+    ds.gnss.vel_ned_m_s[:, 2] = np.where(ds.gnss.t_s < 20.0, 0.7, ds.gnss.vel_ned_m_s[:, 2])
+    win = find_still_window(ds)
+    assert win is not None
+    i0, _, crit, speed = win
+    assert speed > 0.5 and "GNSS speed" in crit                    # steady motion, not rest
+    ds.gnss.vel_ned_m_s[:, 2] = np.nan                             # no vertical velocity (NMEA): as before
+    i0, _, _, speed = find_still_window(ds)
+    assert ds.imu.t_s[i0] < 1.0 and speed == 0.0
