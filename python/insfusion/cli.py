@@ -142,7 +142,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seed the initial roll and pitch from the orientation the log carries (ROS "
                         "sensor_msgs/Imu), not from the accelerometer; the summary says so")
     p.add_argument("--noise-from-data", action="store_true",
-                   help="run with the larger of the configured and the measured IMU white noise ([imu] "
+                   help="run with the IMU white noise measured in the log's rest window and the vibration "
+                        "measured in its motion, each the larger of measured and configured ([imu] "
                         "white_noise_from_data; the summary always gives both)")
     p.add_argument("--report", default=None, metavar="DIR",
                    help="also write report.md with figures (track, attitude and biases with 3 sigma, innovations)")

@@ -64,8 +64,14 @@ class ImuSpec:
                                  "constant; the filter's scale blocks take it as their Gauss-Markov 1-sigma)")
     accel_scale_ppm: float = _num(0.0, 0.0, 1e5)
     scale_time_s: float = _num(3600.0, 0.0, lo_open=True, doc="filter only: correlation time of the scale blocks")
-    white_noise_from_data: bool = _flag(False, "filter only: run with the larger of the configured and the "
-                                        "measured white noise, at the data's rate (imu_noise.py)")
+    vibration_gyro_deg_s: float = _num(0.0, 0.0, doc="filter only: the vehicle's vibration as the gyro samples hold "
+                                       "it, 1-sigma per sample at rate_hz; added in quadrature to gyro_white_deg_s "
+                                       "in the process noise (filter_params; docs/algorithm.md §9a)")
+    vibration_accel_m_s2: float = _num(0.0, 0.0, doc="filter only: the same for the accelerometer, added to "
+                                       "accel_white_m_s2")
+    white_noise_from_data: bool = _flag(False, "filter only: run with the white noise measured in the log's rest "
+                                        "window and the vibration measured in its motion, each the larger of "
+                                        "configured and measured, at the data's rate (imu_noise.py)")
 
 
 @dataclass(frozen=True)
@@ -366,8 +372,9 @@ class Config:
         gnss_gate = self.gnss_nis_gate()
         return FilterParams(
             imu_rate_hz=imu.rate_hz,
-            gyro_white_rad_s=math.radians(imu.gyro_white_deg_s),
-            accel_white_m_s2=imu.accel_white_m_s2,
+            # the process noise's white part: sensor white noise and vibration in quadrature (§9a)
+            gyro_white_rad_s=math.radians(math.hypot(imu.gyro_white_deg_s, imu.vibration_gyro_deg_s)),
+            accel_white_m_s2=math.hypot(imu.accel_white_m_s2, imu.vibration_accel_m_s2),
             gyro_markov_sigma_rad_s=math.radians(imu.gyro_markov_sigma_deg_s),
             gyro_markov_time_s=imu.gyro_markov_time_s,
             accel_markov_sigma_m_s2=imu.accel_markov_sigma_m_s2,

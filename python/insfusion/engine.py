@@ -57,7 +57,7 @@ def prepare(ds: Dataset, config: Config, engine: str = "cpp") -> EngineInputs:
     ds, repeat_note = without_repeated_imu_samples(ds)
     check_dataset(ds)
     imu = ds.imu
-    config, noise_notes = with_measured_noise(config, imu)
+    config, noise_notes = with_measured_noise(config, ds)
     params = config.filter_params(ds.lever_arm_b_m)
     init, how = initial_state(ds, config, state_blocks(params, engine))
     notes = [how] + noise_notes + ([repeat_note] if repeat_note else [])

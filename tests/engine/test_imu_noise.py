@@ -1,6 +1,6 @@
 """The IMU white noise measured on the data (imu_noise.py): it recovers the simulator's white
 noise in motion, and running with it keeps the filter honest when the configured sensor is far
-quieter than the data."""
+quieter than the data (its split from vibration: test_vibration.py)."""
 from __future__ import annotations
 
 import dataclasses
@@ -12,7 +12,7 @@ import pytest
 import insfusion
 from insfusion.evaluation.consistency import nees, nees_bounds
 from insfusion.evaluation.errors import nav_errors
-from insfusion.imu_noise import measure_white_noise, white_noise_per_axis, with_measured_noise
+from insfusion.imu_noise import white_noise_per_axis, with_measured_noise
 
 
 def _noisy(config, factor):
@@ -29,11 +29,12 @@ def _from_data(config, on=True):
 def test_measured_white_noise_is_the_simulated_one(mode):
     config = insfusion.Config.preset("consumer")
     ds = insfusion.simulate(config, mode=mode, seed=5, duration_s=300.0)
-    m = measure_white_noise(ds.imu)
-    # 30 000 samples: the MAD estimate's own spread is ~0.5 %; the driving adds far less
-    assert m.rate_hz == pytest.approx(config.imu.rate_hz)
-    assert math.degrees(m.gyro_white_rad_s) == pytest.approx(config.imu.gyro_white_deg_s, rel=0.03)
-    assert m.accel_white_m_s2 == pytest.approx(config.imu.accel_white_m_s2, rel=0.03)
+    # over the whole log, standstill and driving: 30 000 samples, the MAD estimate's own spread is
+    # ~1 %; the driving adds far less
+    gyro = np.max(white_noise_per_axis(ds.imu.gyro_rad_s))
+    accel = np.max(white_noise_per_axis(ds.imu.accel_m_s2))
+    assert math.degrees(gyro) == pytest.approx(config.imu.gyro_white_deg_s, rel=0.03)
+    assert accel == pytest.approx(config.imu.accel_white_m_s2, rel=0.03)
 
 
 def test_a_shock_shorter_than_half_the_log_does_not_move_the_estimate():
@@ -46,15 +47,19 @@ def test_a_shock_shorter_than_half_the_log_does_not_move_the_estimate():
 
 
 def test_the_summary_warns_and_the_flag_takes_the_larger_noise():
+    """Data 3x noisier than the consumer preset (its gyro turn-on bias made small, so that its 30 s
+    standstill is the rest window: 3000 samples, the white noise within 10 %, test_vibration.py)."""
     quiet = insfusion.Config.preset("tactical")
-    ds = insfusion.simulate(_noisy(insfusion.Config.preset("consumer"), 3.0), mode="urban", seed=1, duration_s=60.0)
-    same, notes = with_measured_noise(quiet, ds.imu)
-    assert same is quiet and "WARNING: the gyro and accelerometer data are more than 2x noisier" in notes[1]
-    used, notes = with_measured_noise(_from_data(quiet), ds.imu)
-    assert used.imu.gyro_white_deg_s == pytest.approx(3 * 0.07, rel=0.05) and "IMU white noise used" in notes[1]
+    data = _noisy(insfusion.Config.preset("consumer"), 3.0)
+    data = data.replace(imu=dataclasses.replace(data.imu, gyro_bias_deg_s=0.1))
+    ds = insfusion.simulate(data, mode="urban", seed=1, duration_s=60.0)
+    same, notes = with_measured_noise(quiet, ds)
+    assert same is quiet and "WARNING: the gyro and accelerometer data are more than 2x noisier" in notes[2]
+    used, notes = with_measured_noise(_from_data(quiet), ds)
+    assert used.imu.gyro_white_deg_s == pytest.approx(3 * 0.07, rel=0.10) and "IMU white noise used" in notes[2]
     # a data set quieter than the configuration keeps the configuration's (larger) noise
     loud = _from_data(_noisy(quiet, 1000.0))
-    kept, _ = with_measured_noise(loud, ds.imu)
+    kept, _ = with_measured_noise(loud, ds)
     assert kept.imu.gyro_white_deg_s == pytest.approx(loud.imu.gyro_white_deg_s)
 
 

@@ -562,11 +562,14 @@ def kfgins_imu_noise(imu_spec) -> tuple[dict, dict]:
     initsastd) in its units from an insfusion [imu] table (config.ImuSpec): random walks are the
     white noise densities, sigma_per_sample / sqrt(rate) (deg/sqrt(s), times 60 for deg/sqrt(h));
     gbstd and abstd the Gauss-Markov drift's stationary 1-sigma; the initial bias 1-sigma adds
-    the constant turn-on bias, as the filter's prior does (initial_state.py). KF-GINS has one
-    correlation time for all its Gauss-Markov errors: the gyro's is taken."""
+    the constant turn-on bias, as the filter's prior does (initial_state.py); the vibration is in
+    the random walks in quadrature, as our filter's process noise has it (Config.filter_params).
+    KF-GINS has one correlation time for all its Gauss-Markov errors: the gyro's is taken."""
     root_rate = math.sqrt(imu_spec.rate_hz)
-    noise = {"arw": [imu_spec.gyro_white_deg_s / root_rate * 60.0] * 3,
-             "vrw": [imu_spec.accel_white_m_s2 / root_rate * 60.0] * 3,
+    gyro_white = math.hypot(imu_spec.gyro_white_deg_s, imu_spec.vibration_gyro_deg_s)
+    accel_white = math.hypot(imu_spec.accel_white_m_s2, imu_spec.vibration_accel_m_s2)
+    noise = {"arw": [gyro_white / root_rate * 60.0] * 3,
+             "vrw": [accel_white / root_rate * 60.0] * 3,
              "gbstd": [imu_spec.gyro_markov_sigma_deg_s * 3600.0] * 3,
              "abstd": [imu_spec.accel_markov_sigma_m_s2 * 1e5] * 3,
              "gsstd": [imu_spec.gyro_scale_ppm] * 3,
