@@ -303,3 +303,17 @@ def test_bad_imunoise_names_the_file_and_the_key(tmp_path):
     files["config"].write_text(text)
     with pytest.raises(DatasetError, match=r"kf-gins.yaml: imunoise: corrtime: expected a positive number"):
         read_kfgins(config=files["config"])
+
+
+def test_exported_random_walks_hold_the_vibration_in_quadrature():
+    """KF-GINS has no vibration term: its arw/vrw carry ours in quadrature, in deg/sqrt(h) and
+    m/s/sqrt(h) (sigma per sample / sqrt(rate) x 60), so both filters get the same process noise."""
+    import dataclasses
+    from insfusion.config import Config
+    from insfusion.io.kfgins import kfgins_imu_noise
+    imu = dataclasses.replace(Config.preset("paper").imu, rate_hz=200.0, gyro_white_deg_s=0.3,
+                              vibration_gyro_deg_s=0.4, accel_white_m_s2=0.06, vibration_accel_m_s2=0.08)
+    noise, _ = kfgins_imu_noise(imu)
+    root = 200.0 ** 0.5
+    assert noise["arw"] == [pytest.approx(0.5 / root * 60.0)] * 3
+    assert noise["vrw"] == [pytest.approx(0.1 / root * 60.0)] * 3
