@@ -283,6 +283,8 @@ def test_imunoise_read_back_is_the_sensors_specification(tmp_path):
     for key in ("gyro_markov_sigma_deg_s", "accel_markov_sigma_m_s2", "gyro_markov_time_s", "gyro_bias_deg_s",
                 "accel_bias_m_s2", "gyro_scale_ppm", "accel_scale_ppm"):
         assert imu[key] == pytest.approx(getattr(spec, key), rel=1e-9, abs=1e-15), key
+    # KF-GINS has one correlation time, its corrtime, for its biases and its scale factors alike
+    assert imu["scale_time_s"] == pytest.approx(spec.gyro_markov_time_s, rel=1e-9)
     assert "imunoise" in back.sensor_settings_source
 
 

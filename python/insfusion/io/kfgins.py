@@ -550,7 +550,8 @@ def imu_settings_from_kfgins(path: Path, cfg: dict) -> tuple[dict | None, str]:
            "gyro_markov_sigma_deg_s": gb_deg_h / 3600.0, "accel_markov_sigma_m_s2": ab_mgal * 1e-5,
            "gyro_markov_time_s": float(corr) * 3600.0, "accel_markov_time_s": float(corr) * 3600.0,
            "gyro_bias_deg_s": constant_bg / 3600.0, "accel_bias_m_s2": constant_ba * 1e-5,
-           "gyro_scale_ppm": largest(noise, "gsstd"), "accel_scale_ppm": largest(noise, "asstd")}
+           "gyro_scale_ppm": largest(noise, "gsstd"), "accel_scale_ppm": largest(noise, "asstd"),
+           "scale_time_s": float(corr) * 3600.0}   # KF-GINS's one corrtime is its scale factors' too
     return {"imu": imu}, (f"{path.name}: [imu] from imunoise (arw, vrw, gbstd, abstd, gsstd, asstd, corrtime) at "
                           f"imudatarate {float(rate):g} Hz" + (", initbgstd/initbastd" if init_bg is not None or
                                                                 init_ba is not None else "")

@@ -1,0 +1,55 @@
+"""tools/scale_factor_study.py in its smoke mode: 6 minutes of the study's 200 Hz MEMS drive with
+400-1900 ppm scale-factor errors, through the KF-GINS files and back, one seed. The scale-factor
+states must learn the scale factors the drive excites (gyro z from the turns, accelerometer z from
+gravity) to within their 1-sigma, and must improve attitude and velocity over the 15 states on the
+same files. The hour-long study is in the README ("Scale factors against KF-GINS")."""
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+TOOL = Path(__file__).resolve().parents[2] / "tools" / "scale_factor_study.py"
+
+
+def _tool():
+    spec = importlib.util.spec_from_file_location("scale_factor_study", TOOL)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def smoke():
+    study = _tool()
+    result = study.study(runs=1, hours=0.1, skip_s=60.0, outage_every_s=120.0, outage_s=60.0)[0]
+    return study, result
+
+
+def test_drive_and_files(smoke):
+    study, r = smoke
+    assert r["drive"]["turns"] == 8 and r["drive"]["speed_changes"] == 4
+    assert r["outages"] == 2
+    # the scale-factor filter takes every fix of the cm-level GNSS file (position only)
+    assert r["filters"]["sf"]["gnss"]["rejected"] == 0
+    assert r["filters"]["sf"]["gnss"]["used"] == 361
+
+
+@pytest.mark.parametrize("sensor", ["gyro", "accel"])
+def test_excited_scale_factors_recovered(smoke, sensor):
+    study, r = smoke
+    d = r["filters"]["sf"]["scale"][sensor]
+    true, est, sigma = (np.array(d[k])[2] for k in ("true_ppm", "estimate_ppm", "sigma_ppm"))   # z axis
+    assert abs(true) >= study.SCALE_RANGE_PPM[0]
+    assert sigma < 0.3 * study.SCALE_SIGMA_PPM          # learned, not the prior
+    assert abs(est - true) < 3.0 * sigma                # and the 1-sigma covers the error
+    assert abs(est - true) < 0.3 * abs(true)
+
+
+def test_scale_states_beat_15_states(smoke):
+    _, r = smoke
+    f15, fsf = r["filters"]["15_nogate"], r["filters"]["sf"]
+    for key in ("roll_pitch_deg", "velocity_3d_m_s", "outage_rms_m"):
+        assert fsf[key] < 0.85 * f15[key], key
