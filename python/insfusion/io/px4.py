@@ -119,19 +119,36 @@ def _read_sensor_combined(path, d, notes, force):
             notes.append(f"px4: {int(zero.sum())} sensor_combined samples dropped: "
                          f"gyro_integral_dt = 0")
         _check_coverage(path, "sensor_combined", t_us[~zero], idt[~zero], force, notes)
-        steps = np.diff(t_us) * 1e-6
-        lost = np.flatnonzero(steps > 1.5 * idt[1:])
-        if lost.size:
-            nominal = float(np.median(idt))
-            missing = float(np.sum(steps[lost] - idt[1:][lost]))
-            notes.append(f"px4: sensor_combined: {lost.size} interval(s) longer than the sample's "
-                         f"own gyro_integral_dt: about {missing / nominal:.0f} samples "
-                         f"({missing:.3f} s) were not logged; the rate of the next sample stands "
-                         f"for the whole interval")
+        _note_interval_coverage("sensor_combined", "gyro_integral_dt", t_us, idt, notes)
     gyro_clip = _clip_axes(d, "gyro_clipping", "sensor_combined", "gyro", notes)
     accel_clip = _clip_axes(d, "accelerometer_clipping", "sensor_combined", "accelerometer", notes)
     return (t_us[keep], gyro[keep], accel[keep], _rows(gyro_clip, keep), _rows(accel_clip, keep),
             "sensor_combined")
+
+
+def _note_interval_coverage(topic: str, field: str, t_us: np.ndarray, integral_dt_s: np.ndarray,
+                            notes: list[str]) -> None:
+    """Notes on the long intervals (README "Conventions common to all readers"): an interval over
+    1.5x the integration time of the sample closing it lost samples, and that sample's mean rate
+    fills the rest; one over 1.5x the median that the sample integrates whole counts once."""
+    steps_s = np.diff(t_us) * 1e-6
+    if steps_s.size == 0:
+        return   # one sample: no interval (read_px4 refuses it)
+    own_s = integral_dt_s[1:]
+    lost = np.flatnonzero(steps_s > 1.5 * own_s)
+    if lost.size:
+        nominal = float(np.median(integral_dt_s))
+        missing = float(np.sum(steps_s[lost] - own_s[lost]))
+        notes.append(f"px4: {topic}: {lost.size} interval(s) longer than the sample's "
+                     f"own {field}: about {missing / nominal:.0f} samples "
+                     f"({missing:.3f} s) were not logged; the rate of the next sample stands "
+                     f"for the whole interval")
+    whole = np.flatnonzero((steps_s > 1.5 * np.median(steps_s)) & (steps_s <= 1.5 * own_s))
+    if whole.size:
+        notes.append(f"px4: {topic}: {whole.size} interval(s) longer than 1.5x the median integrated "
+                     f"whole by the sample that closes them ({field} the interval, longest "
+                     f"{float(steps_s[whole].max()) * 1e3:.4g} ms): each increment counts once; nothing "
+                     f"was lost there")
 
 
 MIN_IMU_COVERAGE = 0.5   # the share of the logged time the IMU samples must integrate over
@@ -203,6 +220,7 @@ def _read_vehicle_imu(path, d, notes, force):
         notes.append(f"px4: {int((~keep).sum())} vehicle_imu samples dropped: zero "
                      f"integration interval")
     _check_coverage(path, "vehicle_imu", t_us[keep], dang_dt[keep], force, notes)
+    _note_interval_coverage("vehicle_imu", "delta_angle_dt", t_us[keep], dang_dt[keep], notes)
     gyro = _vec(d, "delta_angle") / np.where(keep, dang_dt, 1.0)[:, None]
     accel = _vec(d, "delta_velocity") / np.where(keep, dvel_dt, 1.0)[:, None]
     gyro_clip = _clip_axes(d, "delta_angle_clipping", "vehicle_imu", "gyro", notes)
