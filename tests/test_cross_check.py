@@ -735,6 +735,9 @@ VARIANTS.update(INTERVAL_VARIANTS)
 # GNSS recovery (§8a): the gates of "nis_gates", a 3 s reset time, and faults in the fixes
 # (_gnss_faults) that only a reset gets past.
 VARIANTS["gnss_reset"] = {**VARIANTS["nis_gates"], "gnss_reset_after_s": 3.0}
+# the same with position-only fixes: the position reset also widens the velocity (§8a)
+VARIANTS["gnss_reset_position_only"] = VARIANTS["gnss_reset"]
+RESET_VARIANTS = ("gnss_reset", "gnss_reset_position_only")
 GNSS_JUMP_AFTER_S, GNSS_JUMP_M = 20.0, 20.0                      # the antenna really moved north
 GNSS_VEL_FAULT_S, GNSS_VEL_FAULT_M_S = (30.0, 36.0), 2.0         # a velocity offset east for 6 s
 # prior 1-sigma of the optional blocks (the hard iron large enough to be learned in "learning")
@@ -779,7 +782,9 @@ def _variant_args(scenario, name):
     layout = layout_of(params)
     if layout.n > 15:
         init = _initial_for_layout(init, layout, learning=name.endswith("learning"))
-    gnss = _gnss_faults(scenario["gnss"], scenario["imu"][0, 0]) if name == "gnss_reset" else scenario["gnss"]
+    gnss = _gnss_faults(scenario["gnss"], scenario["imu"][0, 0]) if name in RESET_VARIANTS else scenario["gnss"]
+    if name == "gnss_reset_position_only":
+        gnss[:, 4:7] = np.nan
     args = (params, init, scenario["imu"], gnss, scenario["mag"])
     keyword = INPUT_VARIANTS.get(name)
     kwargs = {keyword: scenario[keyword]} if keyword else {}
@@ -805,7 +810,7 @@ def runs(request, scenario, _run_cache):
 
 
 STATE_15_VARIANTS = [v for v in list(VARIANTS) + list(INPUT_VARIANTS)
-                     if v not in LAYOUT_VARIANTS and v not in INTERVAL_VARIANTS and v != "gnss_reset"]
+                     if v not in LAYOUT_VARIANTS and v not in INTERVAL_VARIANTS and v not in RESET_VARIANTS]
 
 
 def _ned_m(nav_a, nav_b):
@@ -984,6 +989,28 @@ def test_run_gnss_reset_exercises_its_rules(scenario, _run_cache):
     locked = ref_run_batch(no_reset, *args[1:])["innovations"]
     late = (locked[:, 1] == KIND_GNSS_POSITION) & (locked[:, 0] - t0 > GNSS_JUMP_AFTER_S + 5.0)
     assert np.all(locked[late, 2] == STATUS_GATED)
+
+
+def test_run_position_only_reset_widens_the_velocity(scenario, _run_cache):
+    """Variant gnss_reset_position_only: the jump resets the position, and with no velocity in the
+    fixes the reset also widens the velocity and accelerometer bias by the innovation's growth over
+    the run of rejections (§8a). A jump grows little of it, but enough here for the C++/reference
+    comparison above to cover the widening: (2 dz / T)^2 is a visible part of the velocity
+    variance at the reset (reference; C++ equal above)."""
+    name, params, c, r = _run(scenario, _run_cache, "gnss_reset_position_only")
+    rec = r["innovations"]
+    t0 = scenario["imu"][0, 0]
+    assert not np.any(rec[:, 1] == KIND_GNSS_VELOCITY)
+    pos = rec[rec[:, 1] == KIND_GNSS_POSITION]
+    k = int(np.flatnonzero(pos[:, 2] == STATUS_RESET)[0])
+    first = k
+    while first > 0 and pos[first - 1, 2] == STATUS_GATED:
+        first -= 1
+    assert first < k and GNSS_JUMP_AFTER_S < pos[first, 0] - t0 < GNSS_JUMP_AFTER_S + 1.5
+    dz, T = pos[k, 3:6] - pos[first, 3:6], pos[k, 0] - pos[first, 0]
+    row = int(np.searchsorted(r["nav"][:, 0], pos[k, 0]))
+    widening = (2.0 * dz / T) ** 2
+    assert np.max(widening / r["std"][row - 1, 3:6] ** 2) > 1e-3
 
 
 @pytest.mark.parametrize("variant", list(LAYOUT_VARIANTS))

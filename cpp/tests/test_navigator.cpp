@@ -488,6 +488,63 @@ TEST_CASE("a real 50 m GNSS jump: rejected by the gate, then the position resets
   for (size_t i = 6; i < pos_status.size(); ++i) CHECK(pos_status[i] == UpdateStatus::kUsed);
 }
 
+TEST_CASE("a position-only fix's reset also widens the velocity and accel bias it never checked (§8a)") {
+  // The velocity estimate starts 0.5 m/s off north with a 1 cm/s 1-sigma: the filter explains
+  // the first fixes with a wrong tilt and accelerometer bias, the position drifts off faster and
+  // faster, and the gate rejects every fix. A reset of the position alone leaves what drove the
+  // drift in place, and it drifts off again (resets every 9 s). The reset widens the velocity by
+  // (2 dz / T)^2 and the accelerometer bias by C_bn diag((2 dz / T^2)^2) C_nb, dz the growth of
+  // the innovation over the run of rejections, T its length: the next fixes then find both.
+  const Mat3 C_nb = Mat3::Identity();
+  FilterParams params = paper_like_params();
+  params.gnss_pos_nis_gate = 30.0;
+  params.gnss_reset_after_s = 5.0;
+  InitialState init = stationary_start(C_nb);
+  init.nav.vel_n = Vec3(0.5, 0.0, 0.0);
+  init.P0.block<3, 3>(kVel, kVel) = Mat3::Identity() * 1e-4;
+  init.P0.block<3, 3>(kPos, kPos) = Mat3::Identity() * 0.01;
+  Navigator<L15> nav(params, init);
+  const double dt = 0.01;
+  const auto [dtheta, dvel] = at_rest(C_nb, dt);
+  int resets = 0;
+  double run_since_s = NAN;
+  Vec3 run_first_z = Vec3::Zero();
+  for (int k = 1; k <= 6000; ++k) {
+    const double t = k * dt;
+    nav.push_imu(t, dtheta, dvel);
+    if (k % 100 != 0) continue;
+    GnssFix f = fix_at(t);
+    f.std_ned_m = Vec3::Constant(0.05);
+    f.vel_n = Vec3::Constant(NAN);
+    const StateMat P_before = nav.covariance();
+    const Mat3 C_nb_hat = nav.nav().q_nb.toRotationMatrix();  // the estimate's; the reset leaves it
+    nav.push_gnss(f);
+    REQUIRE(nav.num_records() == 1);
+    const InnovationRecord& r = nav.record(0);
+    if (r.status == UpdateStatus::kUsed) run_since_s = NAN;
+    if (r.status == UpdateStatus::kGated && std::isnan(run_since_s)) {
+      run_since_s = t;
+      run_first_z = r.z;
+    }
+    if (r.status != UpdateStatus::kReset) continue;
+    ++resets;
+    const double run_s = t - run_since_s;
+    const Vec3 dz = r.z - run_first_z;
+    CHECK(std::abs(dz.x()) > 1.0);  // the drift grew over the run
+    const StateMat& P = nav.covariance();
+    const Mat3 widened_vel = P_before.block<3, 3>(kVel, kVel) + Mat3((2.0 * dz / run_s).cwiseAbs2().asDiagonal());
+    const Mat3 widened_ba = P_before.block<3, 3>(kAccelBias, kAccelBias) +
+                            C_nb_hat.transpose() * (2.0 * dz / (run_s * run_s)).cwiseAbs2().asDiagonal() * C_nb_hat;
+    CHECK((P.block<3, 3>(kVel, kVel) - widened_vel).norm() < 1e-12 * widened_vel.norm());
+    CHECK((P.block<3, 3>(kAccelBias, kAccelBias) - widened_ba).norm() < 1e-12 * widened_ba.norm());
+    CHECK((P.block<3, 3>(kAtt, kAtt) - P_before.block<3, 3>(kAtt, kAtt)).norm() == 0.0);
+    run_since_s = NAN;
+  }
+  CHECK(resets == 1);                                        // once, and the fixes are used after it
+  CHECK(std::abs(nav.nav().vel_n.x()) < 0.02);               // they found the velocity
+  CHECK(std::abs((nav.nav().lat_rad - kLat) * 6.4e6) < 0.1);
+}
+
 TEST_CASE("isolated GNSS outliers never reset, however long the rejections add up to (§8a)") {
   const Mat3 C_nb = Mat3::Identity();
   FilterParams params = paper_like_params();

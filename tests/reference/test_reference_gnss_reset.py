@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from insfusion.params import (KIND_GNSS_POSITION, KIND_GNSS_VELOCITY, STATUS_RESET, STATUS_STALE,
+from insfusion.params import (KIND_GNSS_POSITION, KIND_GNSS_VELOCITY, STATUS_GATED, STATUS_RESET, STATUS_STALE,
                               STATUS_USED)
 from insfusion.reference import Navigator, kalman, measurements, run_batch, smoother
 from insfusion.reference import error_model as em
@@ -166,15 +166,25 @@ def test_position_reset_state_and_covariance_at_the_record_time():
 
 
 def test_position_reset_without_velocity_changes_nothing_else():
-    """A fix without velocity: the reset alone, so the rest of P and the velocity, attitude and
-    biases are exactly those before, and dx is the reset's x alone."""
+    """A fix without velocity: the reset, and the velocity and accelerometer-bias variances widened
+    by what the innovation's growth over the run explains (§8a, computed here from the records);
+    a jump grows almost none of it, so the rest of P, the velocity, attitude and biases are those
+    before, and dx is the reset's x alone."""
     imu = make_imu(16.0)
     gnss = position_jump(make_gnss(gnss_times(16.0, offset_s=0.0), with_velocity=False))
     nav, steps = stream_fixes(gated_params(), imu, gnss, record_nodes=True)
-    reset = steps[15]
+    first, reset = steps[10], steps[15]
+    assert first["records"][0, 2] == STATUS_GATED and steps[9]["records"][0, 2] != STATUS_GATED
     assert reset["records"].shape[0] == 1 and reset["records"][0, 2] == STATUS_RESET
     P, P0 = reset["after"]["P"], reset["before"]["P"]
-    np.testing.assert_array_equal(P[3:, 3:], P0[3:, 3:])
+    dz = reset["records"][0, 3:6] - first["records"][0, 3:6]
+    T = reset["t"] - first["t"]
+    C_nb = reset["before"]["state"].C_nb
+    widened = P0.copy()
+    widened[em.VEL, em.VEL] += np.diag((2.0 * dz / T) ** 2)
+    widened[em.ACCEL_BIAS, em.ACCEL_BIAS] += C_nb.T @ np.diag((2.0 * dz / T ** 2) ** 2) @ C_nb
+    np.testing.assert_allclose(P[3:, 3:], widened[3:, 3:], rtol=1e-13, atol=1e-300)
+    assert np.all(np.abs(2.0 * dz / T) < 0.05)          # a jump: the innovation hardly grew
     np.testing.assert_array_equal(P[em.POS, em.POS], np.diag(reset["fix"][7:10] ** 2))
     np.testing.assert_array_equal(P[em.POS, 3:], 0.0)
     s0, s1 = reset["before"]["state"], reset["after"]["state"]

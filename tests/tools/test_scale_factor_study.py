@@ -53,3 +53,16 @@ def test_scale_states_beat_15_states(smoke):
     f15, fsf = r["filters"]["15_nogate"], r["filters"]["sf"]
     for key in ("roll_pitch_deg", "velocity_3d_m_s", "outage_rms_m"):
         assert fsf[key] < 0.85 * f15[key], key
+
+
+def test_15_states_with_the_gate_recover_instead_of_locking_out(smoke):
+    """The 15 states cannot model the ~1900 ppm accelerometer-z scale error: the 5-sigma gate
+    rejects the 2 cm fixes from the standstill on. A position-only reset that left the velocity
+    and the accelerometer bias as they were locked the filter out (294 fixes gated, 58 resets,
+    5.6 m/s velocity RMS; 12 resets with the velocity alone widened); widening both at the reset
+    (docs/algorithm.md §8a) lets the next fixes find them: about as good as no gate at all."""
+    _, r = smoke
+    f15, f15_open = r["filters"]["15"], r["filters"]["15_nogate"]
+    assert f15["gnss"]["reset"] <= 2 and f15["gnss"]["rejected"] < 20, f15["gnss"]
+    assert f15["velocity_3d_m_s"] < 1.5 * f15_open["velocity_3d_m_s"], (f15["velocity_3d_m_s"], f15_open["velocity_3d_m_s"])
+    assert f15["outage_rms_m"] < 1.5 * f15_open["outage_rms_m"]

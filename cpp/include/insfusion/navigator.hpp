@@ -4,6 +4,7 @@
 // only: nothing is allocated per sample.
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <stdexcept>
@@ -62,6 +63,13 @@ struct InnovationRecord {
   Vec3 z = Vec3::Zero();
   Vec3 s_diag = Vec3::Zero();
   double nis = 0.0;
+};
+
+/// A GNSS block's current run of rejections (§8a): the time and the innovation of its first fix
+/// (since_s NaN: no run).
+struct RejectionRun {
+  double since_s = NAN;
+  Vec3 first_z = Vec3::Zero();
 };
 
 template <class L>
@@ -173,9 +181,15 @@ class Navigator {
 
   /// A GNSS block whose states start at index b (§8a): used within its gate; beyond it rejected,
   /// or, once its rejections have lasted gnss_reset_after_s, its states reset to the fix.
-  /// rejected_since_s: the start of the block's run of rejections (NaN: none).
+  /// run: the block's run of rejections. unchecked_motion: a position block of a fix without
+  /// velocity, whose reset also widens what moved the position unchecked (§8a).
   void apply_gnss_block(double t_s, MeasurementKind kind, int b, const MeasurementBlock<3, L::kSize>& m,
-                        double nis_gate, double& rejected_since_s);
+                        double nis_gate, RejectionRun& run, bool unchecked_motion);
+
+  /// §8a: after a position reset from fixes without velocity, the velocity and the accelerometer
+  /// bias that moved the position by dz over run_s as a constant acceleration error would:
+  /// P_vv += diag((2 dz / T)^2), P_ba += C_bn diag((2 dz / T^2)^2) C_nb.
+  void widen_unchecked_motion(const Vec3& dz, double run_s);
 
   /// Whether the hard iron's 1-sigma in the horizontal plane is down to mag.learned_fraction of the
   /// horizontal field (always, without the block): until then the 3-axis model is too far from
@@ -222,8 +236,7 @@ class Navigator {
   Vec3 omega_ib_b_ = Vec3::Zero();
   MagFusionState mag_state_;
   DeferredSums deferred_;
-  double pos_rejected_since_s_ = NAN;
-  double vel_rejected_since_s_ = NAN;
+  RejectionRun pos_rejections_, vel_rejections_;
   int covariance_repairs_ = 0;
   std::array<Pending, kQueueCapacity> queue_{};
   int queue_size_ = 0;
@@ -263,7 +276,7 @@ void Navigator<L>::reset(const InitialState& init) {
   mag_state_.t_prev_s = init.t_s;
   deferred_ = DeferredSums{};
   deferred_.t_P_s = init.t_s;
-  pos_rejected_since_s_ = vel_rejected_since_s_ = NAN;
+  pos_rejections_ = vel_rejections_ = RejectionRun{};
   covariance_repairs_ = 0;
   queue_size_ = 0;
   num_records_ = 0;
@@ -408,11 +421,11 @@ void Navigator<L>::apply(const Pending& p) {
   if (p.is_gnss) {
     apply_gnss_block(p.t_s, MeasurementKind::kGnssPosition, L::kPos,
                      gnss_position_block<L>(nav_, params_.lever_arm_b_m, p.gnss), params_.gnss_pos_nis_gate,
-                     pos_rejected_since_s_);
+                     pos_rejections_, !p.gnss.has_velocity());
     if (p.gnss.has_velocity())
       apply_gnss_block(p.t_s, MeasurementKind::kGnssVelocity, L::kVel,
                        gnss_velocity_block<L>(nav_, params_.lever_arm_b_m, omega_ib_b_, p.gnss),
-                       params_.gnss_vel_nis_gate, vel_rejected_since_s_);
+                       params_.gnss_vel_nis_gate, vel_rejections_, false);
     check_health(true);
   } else {
     apply_mag(p.mag);
@@ -428,17 +441,17 @@ void Navigator<L>::catch_up() {
 
 template <class L>
 void Navigator<L>::apply_gnss_block(double t_s, MeasurementKind kind, int b, const MeasurementBlock<3, L::kSize>& m,
-                                    double nis_gate, double& rejected_since_s) {
+                                    double nis_gate, RejectionRun& run, bool unchecked_motion) {
   const InnovationStats<3> st = innovation_stats(P_, m);
   if (!(nis_gate > 0.0) || st.nis <= nis_gate) {
-    rejected_since_s = NAN;
+    run = RejectionRun{};
     add_record(t_s, kind, UpdateStatus::kUsed, m.z, st.s_diag, st.nis);
     update(m, nullptr);
     return;
   }
-  if (std::isnan(rejected_since_s)) rejected_since_s = t_s;
+  if (std::isnan(run.since_s)) run = RejectionRun{t_s, m.z};
   const double t_reset = params_.gnss_reset_after_s;
-  if (!(t_reset > 0.0) || t_s - rejected_since_s < t_reset - params_.time_tolerance_s) {
+  if (!(t_reset > 0.0) || t_s - run.since_s < t_reset - params_.time_tolerance_s) {
     add_record(t_s, kind, UpdateStatus::kGated, m.z, st.s_diag, st.nis);
     return;
   }
@@ -449,9 +462,19 @@ void Navigator<L>::apply_gnss_block(double t_s, MeasurementKind kind, int b, con
   P_.template middleRows<3>(b).setZero();
   P_.template middleCols<3>(b).setZero();
   P_.template block<3, 3>(b, b) = m.r.asDiagonal();
+  if (unchecked_motion) widen_unchecked_motion(m.z - run.first_z, std::max(t_s - run.since_s, t_reset));
   feedback(x);
   if (tape_) tape_->mark_reset();
-  rejected_since_s = NAN;
+  run = RejectionRun{};
+}
+
+template <class L>
+void Navigator<L>::widen_unchecked_motion(const Vec3& dz, double run_s) {
+  const Mat3 C_nb = nav_.q_nb.toRotationMatrix();
+  const Vec3 accel_n = 2.0 * dz / (run_s * run_s);
+  P_.template block<3, 3>(L::kVel, L::kVel) += (2.0 * dz / run_s).cwiseAbs2().asDiagonal();
+  P_.template block<3, 3>(L::kAccelBias, L::kAccelBias) +=
+      C_nb.transpose() * accel_n.cwiseAbs2().asDiagonal() * C_nb;
 }
 
 template <class L>

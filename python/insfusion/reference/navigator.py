@@ -301,6 +301,7 @@ class Navigator:
         # §8a: per GNSS block (by record kind), the time of the first fix of its current run of
         # rejections, NaN when the run is empty
         self._gnss_since_s = {kind: np.nan for kind in GNSS_RESET_BLOCKS}
+        self._gnss_first_z = {kind: np.zeros(3) for kind in GNSS_RESET_BLOCKS}   # z of the run's first fix
         self._covariance_repairs = 0
         self._dtheta_prev_b = np.zeros(3)
         self._dvel_prev_b = np.zeros(3)
@@ -654,8 +655,10 @@ class Navigator:
             z, H, R = measurements.gnss_position(self._state, self._lever_b, measurement.lat_rad,
                                                  measurement.lon_rad, measurement.height_m,
                                                  measurement.std_pos_ned_m, L)
-            self._gnss_update(t_s, KIND_GNSS_POSITION, z, H, R, p.gnss_pos_nis_gate)
-            if np.all(np.isfinite(measurement.v_n)):
+            has_velocity = bool(np.all(np.isfinite(measurement.v_n)))
+            self._gnss_update(t_s, KIND_GNSS_POSITION, z, H, R, p.gnss_pos_nis_gate,
+                              unchecked_motion=not has_velocity)
+            if has_velocity:
                 z, H, R = measurements.gnss_velocity(self._state, self._lever_b, self._omega_ib_b,
                                                      measurement.v_n, measurement.std_vel_ned_m_s,
                                                      L)
@@ -788,12 +791,13 @@ class Navigator:
         return result.accepted
 
     def _gnss_update(self, t_s: float, kind: int, z: np.ndarray, H: np.ndarray, R: np.ndarray,
-                     nis_gate: float) -> None:
+                     nis_gate: float, unchecked_motion: bool = False) -> None:
         """One GNSS block (§8a): within its chi-square gate the Kalman block of §6 with feedback
         (§7), and the block's run of rejections is emptied; beyond it the run starts at this fix
         if empty, and once the run has lasted gnss_reset_after_s (> 0, to within tol) the block
         resets its states to the fix (status 4) instead of being rejected (status 0, nothing
-        changes)."""
+        changes). unchecked_motion: the position block of a fix without velocity, whose reset
+        also widens the velocity and the accelerometer bias that moved the position (§8a)."""
         p = self.params
         since_s = self._gnss_since_s
         result = kalman.update_block(self._P, z, H, R, nis_gate)
@@ -805,6 +809,7 @@ class Navigator:
             return
         if np.isnan(since_s[kind]):
             since_s[kind] = t_s
+            self._gnss_first_z[kind] = z.copy()
         reset_after_s = p.gnss_reset_after_s
         if not (reset_after_s > 0.0 and t_s - since_s[kind] >= reset_after_s - p.time_tolerance_s):
             self._record(t_s, kind, STATUS_GATED, z, result.S_diag, result.nis)
@@ -820,6 +825,15 @@ class Navigator:
         P[b, :] = 0.0
         P[:, b] = 0.0
         P[b, b] = R
+        if unchecked_motion:
+            # §8a: the velocity and accelerometer bias that moved the position by dz (the
+            # innovation's growth over the run of rejections) in T, as a constant acceleration
+            # error would: P_vv += diag((2 dz / T)^2), P_ba += C_bn diag((2 dz / T^2)^2) C_nb
+            run_s = max(t_s - since_s[kind], reset_after_s)
+            dz = z - self._gnss_first_z[kind]
+            C_nb = self._state.C_nb
+            P[VEL, VEL] += np.diag((2.0 * dz / run_s) ** 2)
+            P[ACCEL_BIAS, ACCEL_BIAS] += C_nb.T @ np.diag((2.0 * dz / run_s ** 2) ** 2) @ C_nb
         self._P = P
         self._feedback(x)
         if self._nodes is not None:
