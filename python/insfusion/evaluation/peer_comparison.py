@@ -48,6 +48,14 @@ def _inside(t: np.ndarray, t_ours: np.ndarray) -> np.ndarray:
     return (t >= t_ours[0]) & (t <= t_ours[-1])
 
 
+def _peer_samples(t_peer: np.ndarray, t_ours: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(mask, times) of the peer's samples inside our run; None when there are none."""
+    if t_ours.size < 2:
+        return None
+    keep = _inside(t_peer, t_ours)
+    return (keep, t_peer[keep]) if keep.any() else None
+
+
 def _at(t: np.ndarray, t_ours: np.ndarray, values: np.ndarray) -> np.ndarray:
     """(M, k) columns of `values` (N, k) interpolated linearly at times t."""
     return np.column_stack([np.interp(t, t_ours, values[:, j]) for j in range(values.shape[1])])
@@ -65,14 +73,11 @@ def _euler_unwrapped(euler_rad: np.ndarray) -> np.ndarray:
 
 
 def attitude_differences(solution: Solution, ds: Dataset) -> list[Difference]:
-    att = ds.orientation
-    traj = solution.trajectory
-    if att is None or traj.t_s.size < 2:
+    att, traj = ds.orientation, solution.trajectory
+    inside = None if att is None else _peer_samples(att.t_s, traj.t_s)
+    if inside is None:
         return []
-    keep = _inside(att.t_s, traj.t_s)
-    t = att.t_s[keep]
-    if t.size == 0:
-        return []
+    keep, t = inside
     ours = _at(t, traj.t_s, _euler_unwrapped(traj.euler_rad))
     sigma = _at(t, traj.t_s, solution.std_euler_rad)
     diff = wrap_pi(ours - att.euler_rad()[keep])
@@ -80,23 +85,19 @@ def attitude_differences(solution: Solution, ds: Dataset) -> list[Difference]:
 
 
 def _series_rows(peer: PeerSeries | None, t_ours, ours, sigma, group, names, unit, scale=1.0):
-    if peer is None:
+    inside = None if peer is None else _peer_samples(peer.t_s, t_ours)
+    if inside is None:
         return []
-    keep = _inside(peer.t_s, t_ours)
-    t = peer.t_s[keep]
-    if t.size == 0:
-        return []
+    keep, t = inside
     return _rows_of(group, names, unit, t, _at(t, t_ours, ours) - peer.value[keep], _at(t, t_ours, sigma), scale)
 
 
 def position_differences(solution: Solution, ds: Dataset) -> list[Difference]:
     traj, pos = solution.trajectory, ds.peer.position_llh if ds.peer else None
-    if pos is None or traj.t_s.size < 2:
+    inside = None if pos is None else _peer_samples(pos.t_s, traj.t_s)
+    if inside is None:
         return []
-    keep = _inside(pos.t_s, traj.t_s)
-    t = pos.t_s[keep]
-    if t.size == 0:
-        return []
+    keep, t = inside
     ours = _at(t, traj.t_s, np.column_stack([traj.lat_rad, traj.lon_rad, traj.height_m]))
     ref = pos.value[keep]
     diff = ned_difference(ours[:, 0], ours[:, 1], ours[:, 2], ref[:, 0], ref[:, 1], ref[:, 2])
@@ -132,12 +133,10 @@ def body_velocity_differences(solution: Solution, ds: Dataset) -> list[Differenc
     """Our velocity in the body, C_bn v_n, against a body-frame velocity (wheel odometry); our
     1-sigma of it from the NED one, sqrt(diag(C_bn diag(sigma_n^2) C_nb))."""
     vb, traj = ds.peer.velocity_body_m_s if ds.peer else None, solution.trajectory
-    if vb is None or traj.t_s.size < 2:
+    inside = None if vb is None else _peer_samples(vb.t_s, traj.t_s)
+    if inside is None:
         return []
-    keep = _inside(vb.t_s, traj.t_s)
-    t = vb.t_s[keep]
-    if t.size == 0:
-        return []
+    keep, t = inside
     C_nb = dcm_series(_at(t, traj.t_s, _euler_unwrapped(traj.euler_rad)))
     v_b = np.einsum("nji,nj->ni", C_nb, _at(t, traj.t_s, traj.vel_ned_m_s))
     var_n = _at(t, traj.t_s, solution.std_vel_ned_m_s) ** 2
