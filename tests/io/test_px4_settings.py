@@ -14,7 +14,7 @@ def test_each_parameter_lands_in_its_setting_with_ekf2s_meaning():
     params = {"EKF2_GYR_NOISE": 0.015, "EKF2_ACC_NOISE": 0.35, "EKF2_GYR_B_NOISE": 0.001,
               "EKF2_ACC_B_NOISE": 0.003, "EKF2_GBIAS_INIT": 0.1, "EKF2_ABIAS_INIT": 0.2,
               "EKF2_MAG_NOISE": 0.05, "EKF2_GPS_P_NOISE": 0.5, "EKF2_GPS_V_NOISE": 0.3,
-              "EKF2_PREDICT_US": 8000, "EKF2_BARO_NOISE": 3.5}
+              "EKF2_PREDICT_US": 8000, "EKF2_BARO_NOISE": 3.5, "EKF2_GPS_DELAY": 110.0}
     settings, source = settings_from_ekf2(params)
     imu, mag, gnss = settings["imu"], settings["mag"], settings["gnss"]
     dt = 0.008
@@ -35,9 +35,11 @@ def test_each_parameter_lands_in_its_setting_with_ekf2s_meaning():
     assert gnss["horizontal_rms_m"] == pytest.approx(0.5 * math.sqrt(2.0))   # per axis -> sqrt(N^2 + E^2)
     assert gnss["vertical_rms_m"] == pytest.approx(0.5)
     assert gnss["velocity_rms_m_s"] == pytest.approx(0.3)
+    assert gnss["delay_s"] == pytest.approx(0.110)             # ms -> s: how late a streamed fix may come
     assert "EKF2_MAG_NOISE" in source and "EKF2_BARO_NOISE" not in source
     config = Config.from_dict(settings, base=Config.preset("paper"))   # valid settings, as `run` uses them
     assert config.mag.white_uT == pytest.approx(5.0)
+    assert config.gnss.delay_s == pytest.approx(0.110)
 
 
 def test_a_log_without_ekf2_parameters_has_no_settings():

@@ -15,8 +15,10 @@ per step (dt the step):
 A magnetometer sample has 1-sigma EKF2_MAG_NOISE (gauss) per axis: [mag] white_uT. A fix without
 its receiver's own accuracy (eph, epv, s_variance_m_s: those stay each fix's 1-sigma, io/px4.py)
 takes EKF2_GPS_P_NOISE (m, per axis) and EKF2_GPS_V_NOISE (m/s): [gnss] horizontal_rms_m,
-vertical_rms_m, velocity_rms_m_s. The GNSS delay, lever arm and board rotation are the reader's
-(io/px4.py). Everything not named here keeps the preset's value."""
+vertical_rms_m, velocity_rms_m_s. EKF2_GPS_DELAY (ms) is [gnss] delay_s, how late a fix may reach
+the streaming Navigator (the reader has already put each fix at its measurement time, io/px4.py;
+batch runs fuse every fix there anyway). The lever arm and board rotation are the reader's.
+Everything not named here keeps the preset's value."""
 from __future__ import annotations
 
 import math
@@ -59,6 +61,7 @@ def settings_from_ekf2(params: dict) -> tuple[dict | None, str]:
     take(gnss, "horizontal_rms_m", "EKF2_GPS_P_NOISE", lambda s: s * math.sqrt(2.0))
     take(gnss, "vertical_rms_m", "EKF2_GPS_P_NOISE", float)
     take(gnss, "velocity_rms_m_s", "EKF2_GPS_V_NOISE", float)
+    take(gnss, "delay_s", "EKF2_GPS_DELAY", lambda ms: ms * 1e-3)
     if not imu and not mag and not gnss:
         return None, ""
     if imu:
