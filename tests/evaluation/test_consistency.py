@@ -32,8 +32,11 @@ def test_nees_of_consistent_estimator_is_dof():
 
 
 def test_chi2_bounds_match_scipy():
-    assert nees_bounds(10)[1] == pytest.approx(stats.chi2.ppf(0.975, 30) / 10, rel=1e-6)
-    assert chi2_quantile(0.025, 60) == pytest.approx(stats.chi2.ppf(0.025, 60), rel=1e-3)
+    assert nees_bounds(10)[1] == pytest.approx(stats.chi2.ppf(0.975, 30) / 10, rel=1e-9)
+    assert nees_bounds(50)[0] == pytest.approx(stats.chi2.ppf(0.025, 150) / 50, rel=1e-9)
+    # exact at any p (the campaign takes the 95 % point of one epoch's NEES)
+    assert chi2_quantile(0.95, 3) == pytest.approx(stats.chi2.ppf(0.95, 3), rel=1e-9)
+    assert chi2_quantile(0.025, 60) == pytest.approx(stats.chi2.ppf(0.025, 60), rel=1e-9)
 
 
 def test_attitude_phi_sign_and_size():

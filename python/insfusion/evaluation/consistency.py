@@ -9,31 +9,19 @@ NIS (from the engines' innovation rows, column `nis`) ~ chi2(3) per used update 
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from ..chi_square import gate_for_probability
 from ..params import KIND_GNSS_POSITION, KIND_GNSS_VELOCITY, KIND_MAG, STATUS_USED
 from .errors import NavErrors
 
 BLOCKS = ("position", "velocity", "attitude")
 SENSORS = {KIND_GNSS_POSITION: "gnss_position", KIND_GNSS_VELOCITY: "gnss_velocity", KIND_MAG: "magnetometer"}
-Z975 = 1.959963984540054
 
 
 def chi2_quantile(p: float, dof: float) -> float:
-    """Chi-square quantile: scipy's when installed, else Wilson-Hilferty (relative error < 3e-2 at
-    dof 6, < 1e-3 from dof 30; scipy is only a test dependency)."""
-    try:
-        from scipy.stats import chi2
-        return float(chi2.ppf(p, dof))
-    except ImportError:
-        pass
-    z = {0.025: -Z975, 0.975: Z975, 0.5: 0.0}.get(p)
-    if z is None:
-        raise ValueError("chi2_quantile: p must be 0.025, 0.5 or 0.975")
-    a = 2.0 / (9.0 * dof)
-    return dof * (1.0 - a + z * math.sqrt(a)) ** 3
+    """The x with P(X <= x) = p for X chi-square with dof degrees of freedom (exact: chi_square.py)."""
+    return gate_for_probability(1.0 - p, dof)
 
 
 def nees_bounds(runs: int, dof: int = 3) -> tuple[float, float]:
