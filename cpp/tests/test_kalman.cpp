@@ -42,6 +42,36 @@ TEST_CASE("sequential scalar Joseph updates equal the vector Joseph update for d
   CHECK(st.nis == doctest::Approx(m.z.dot(S.inverse() * m.z)).epsilon(1e-12));
 }
 
+TEST_CASE("with a gain mask, the rank-2 update equals the Joseph form applied row by row") {
+  // K masked is not the optimal gain, so P - a a^T / s would be wrong: the Joseph form must hold
+  // for any K, and the expansion the update uses must too.
+  const StateMat P0 = random_covariance(11);
+  MeasurementBlock<3, kNumStates> m;
+  std::srand(13);
+  m.H = Eigen::Matrix<double, 3, kNumStates>::Random();
+  m.z = Vec3(-0.4, 0.9, 0.2);
+  m.r = Vec3(0.3, 1.5, 0.05);
+  StateVec mask = StateVec::Ones();
+  mask.segment<2>(kAtt).setZero();
+  StateVec x_ref = StateVec::Zero();
+  StateMat P_ref = P0;
+  for (int i = 0; i < 3; ++i) {
+    const Eigen::Matrix<double, 1, kNumStates> h = m.H.row(i);
+    StateVec K = P_ref * h.transpose() / (h * P_ref * h.transpose() + m.r(i));
+    K = K.cwiseProduct(mask);
+    x_ref += K * (m.z(i) - h.dot(x_ref));
+    const StateMat IKh = StateMat::Identity() - K * h;
+    P_ref = (IKh * P_ref * IKh.transpose() + m.r(i) * K * K.transpose()).eval();
+  }
+  StateVec x = StateVec::Zero();
+  StateMat P = P0;
+  kalman_update(x, P, m, &mask);
+  CHECK((x - x_ref).norm() < 1e-12 * x_ref.norm());
+  CHECK((P - P_ref).norm() < 1e-12 * P_ref.norm());
+  CHECK((P - P.transpose()).norm() == 0.0);
+  CHECK(x.segment<2>(kAtt).norm() == 0.0);
+}
+
 TEST_CASE("the Joseph form keeps P positive definite for a near-perfect measurement") {
   StateMat P = random_covariance(5) * 1e4;
   MeasurementBlock<3, kNumStates> m;

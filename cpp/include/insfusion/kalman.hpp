@@ -2,7 +2,9 @@
 //   predict   P = Phi P Phi^T + Qd (dense, or through the phi-model's structure: error_model_times)
 //   update    S = H P H^T + R, nis = z^T S^-1 z, then sequential scalar rows (R diagonal):
 //             K = P h^T / (h P h^T + r)  (optionally times a 0/1 mask: some rows held at zero),
-//             x += K (z_i - h x),  P = (I - K h) P (I - K h)^T + K r K^T  (exact for any K)
+//             x += K (z_i - h x),  P = (I - K h) P (I - K h)^T + K r K^T  (exact for any K),
+//             expanded with a = P h^T, s = h P h^T + r into the symmetric rank-2 update
+//             P = P - K a^T - a K^T + s K K^T = P + K v^T + v K^T,  v = (s/2) K - a
 #pragma once
 
 #include <Eigen/Cholesky>
@@ -114,26 +116,23 @@ InnovationStats<M> innovation_stats(const Eigen::Matrix<double, N, N>& P, const 
 }
 
 /// Sequential scalar Joseph updates of x and P by the rows of the block; gain_mask (0 or 1 per
-/// state, nullptr: all 1) holds the gain of some states at zero (§5, §5a).
+/// state, nullptr: all 1) holds the gain of some states at zero (§5, §5a). Each row is one
+/// symmetric rank-2 update of P's lower triangle (the header's expansion of the Joseph form, exact
+/// for any K, masked or not); the upper triangle is mirrored once after the last row.
 template <int M, int N>
 void kalman_update(Eigen::Matrix<double, N, 1>& x, Eigen::Matrix<double, N, N>& P, const MeasurementBlock<M, N>& m,
                    const Eigen::Matrix<double, N, 1>* gain_mask = nullptr) {
   using Vec = Eigen::Matrix<double, N, 1>;
   for (int i = 0; i < M; ++i) {
     const Eigen::Matrix<double, 1, N> h = m.H.row(i);
-    const Vec a = P * h.transpose();   // P h^T, and (h P)^T since P is symmetric
-    const double hph = h.dot(a);
-    Vec K = a / (hph + m.r(i));
+    const Vec a = P.template selfadjointView<Eigen::Lower>() * h.transpose();   // P h^T
+    const double s = h.dot(a) + m.r(i);
+    Vec K = a / s;
     if (gain_mask) K.array() *= gain_mask->array();
     x += K * (m.z(i) - h.dot(x));
-    // Joseph form, in the order B = (I - K h) P, P = B (I - K h)^T + K r K^T, with
-    // B h^T = a - K (h a) from a (no product with P beyond a).
-    P.noalias() -= K * a.transpose();   // B, in place
-    const Vec Bh = a - K * hph;
-    P.noalias() -= Bh * K.transpose();
-    P.noalias() += m.r(i) * K * K.transpose();
-    symmetrize(P);
+    P.template selfadjointView<Eigen::Lower>().rankUpdate(K, (0.5 * s) * K - a);
   }
+  P.template triangularView<Eigen::StrictlyUpper>() = P.transpose();
 }
 
 }  // namespace insfusion
