@@ -86,17 +86,19 @@ def _wrap(a):
 
 
 def _window_stats(t: np.ndarray, x: np.ndarray, width_s: float):
-    """Mean and per-axis std of x over [t_i, t_i + width_s) for every start i (cumulative sums)."""
+    """Mean and per-column std of x (N, k) over [t_i, t_i + width_s) for every start i, from
+    cumulative sums: (ok, end, mean, std), ok where the window holds 3 samples and fits the log."""
     end = np.searchsorted(t, t + width_s, side="left")
-    c1 = np.vstack([np.zeros(3), np.cumsum(x, axis=0)])
-    c2 = np.vstack([np.zeros(3), np.cumsum(x * x, axis=0)])
     i = np.arange(t.size)
-    n = (end - i).astype(float)
-    ok = (end - i) >= 3
-    n = np.maximum(n, 1.0)
-    mean = (c1[end] - c1[i]) / n[:, None]
-    var = np.clip((c2[end] - c2[i]) / n[:, None] - mean ** 2, 0.0, None)
-    return ok & (t + width_s <= t[-1] + 1e-9), end, mean, np.sqrt(var)
+    count = end - i
+    n = np.maximum(count, 1).astype(float)[:, None]
+    c1 = np.zeros((t.size + 1, x.shape[1]))
+    np.cumsum(x, axis=0, out=c1[1:])
+    mean = (c1[end] - c1[:-1]) / n
+    c1[1:] = x * x       # reused for the squares
+    np.cumsum(c1[1:], axis=0, out=c1[1:])
+    var = (c1[end] - c1[:-1]) / n - mean ** 2
+    return (count >= 3) & (t + width_s <= t[-1] + 1e-9), end, mean, np.sqrt(np.clip(var, 0.0, None, out=var))
 
 
 def _gnss_motion(ds: Dataset, t0: float, t1: float) -> tuple[float, float]:
@@ -149,8 +151,8 @@ def find_still_window(ds: Dataset, min_s: float = 1.0, max_s: float = 5.0):
     t, w, f = imu.t_s, imu.gyro_rad_s, imu.accel_m_s2
     if t[-1] - t[0] < min_s:
         return None
-    ok, end, wm, ws = _window_stats(t, w, min_s)
-    _, _, fm, fs = _window_stats(t, f, min_s)
+    ok, end, mean, std = _window_stats(t, np.hstack([w, f]), min_s)   # gyro, then accelerometer columns
+    wm, fm, ws, fs = mean[:, :3], mean[:, 3:], std[:, :3], std[:, 3:]
     if not ok.any():
         return None
     floor_w = np.percentile(ws[ok], 10, axis=0)
