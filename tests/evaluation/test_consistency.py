@@ -39,6 +39,25 @@ def test_chi2_bounds_match_scipy():
     assert chi2_quantile(0.025, 60) == pytest.approx(stats.chi2.ppf(0.025, 60), rel=1e-9)
 
 
+def test_attitude_phi_against_scipy_rotations():
+    # phi = -log(C_hat C^T), with scipy's rotations (independent of ours), at random attitudes
+    # and errors up to beyond 179 deg, where the rotation vector's direction is hardest to find
+    from scipy.spatial.transform import Rotation
+    rng = np.random.default_rng(4)
+    n = 400
+    truth = np.column_stack([rng.uniform(-np.pi, np.pi, n), rng.uniform(-1.5, 1.5, n), rng.uniform(-np.pi, np.pi, n)])
+    axis = rng.standard_normal((n, 3))
+    axis /= np.linalg.norm(axis, axis=1)[:, None]
+    angle = np.concatenate([10.0 ** rng.uniform(-9, 0, n // 2), np.pi - 10.0 ** rng.uniform(-5, 0, n // 2)])
+    R_true = Rotation.from_euler("ZYX", truth[:, ::-1])
+    R_hat = Rotation.from_rotvec(-axis * angle[:, None]) * R_true     # C_hat = exp(-[phi x]) C
+    est = R_hat.as_euler("ZYX")[:, ::-1]
+    phi = attitude_phi(est, truth)
+    expected = -(Rotation.from_euler("ZYX", est[:, ::-1]) * R_true.inv()).as_rotvec()
+    assert np.allclose(phi, expected, rtol=1e-7, atol=1e-12)
+    assert np.allclose(phi, axis * angle[:, None], rtol=1e-6, atol=1e-12)
+
+
 def test_attitude_phi_sign_and_size():
     # C_hat = exp(-[phi x]) C: a yaw error of +0.01 rad in the estimate is phi_D = -0.01
     truth = np.array([[0.1, -0.2, 1.0]])

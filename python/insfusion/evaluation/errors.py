@@ -84,25 +84,30 @@ def dcm_series(euler_rad: np.ndarray) -> np.ndarray:
     return C
 
 
-def rotvec_series(R: np.ndarray) -> np.ndarray:
-    """(N, 3) rotation vectors r with R = exp([r x])."""
-    tr = np.trace(R, axis1=1, axis2=2)
-    angle = np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
-    v = np.column_stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]])
-    s = np.sin(angle)
-    scale = np.where(s > 1e-12, angle / np.where(s > 1e-12, 2.0 * s, 1.0), 0.5)
-    out = v * scale[:, None]
-    big = angle > np.pi - 1e-6          # near pi the antisymmetric part vanishes: use the matrix itself
-    for i in np.flatnonzero(big):
-        from ..reference.rotation import rotvec_from_dcm
-        out[i] = rotvec_from_dcm(R[i])
-    return out
+def quat_series(euler_rad: np.ndarray) -> np.ndarray:
+    """(N, 4) q_nb (w, x, y, z; Hamilton, C_nb = R(q)) from ZYX Euler angles: qz(yaw) qy(pitch) qx(roll)."""
+    half = 0.5 * np.asarray(euler_rad, float)
+    cr, cp, cy = np.cos(half).T
+    sr, sp, sy = np.sin(half).T
+    return np.column_stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
 
 
 def attitude_phi(euler_hat: np.ndarray, euler_true: np.ndarray) -> np.ndarray:
-    """phi with C_hat = exp(-[phi x]) C (docs/algorithm.md §0): phi = -log(C_hat C^T)."""
-    C_hat, C = dcm_series(euler_hat), dcm_series(euler_true)
-    return -rotvec_series(np.einsum("nij,nkj->nik", C_hat, C, optimize=True))   # C_hat C^T
+    """phi with C_hat = exp(-[phi x]) C (docs/algorithm.md §0): phi = -log(C_hat C^T), from the
+    quaternion d = q_hat q^* (R(d) = C_hat C^T), taken with w >= 0, as -2 atan2(|v|, w) v / |v|."""
+    w1, x1, y1, z1 = quat_series(euler_hat).T
+    w2, x2, y2, z2 = quat_series(euler_true).T
+    w = w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2
+    v = np.column_stack([w2 * x1 - w1 * x2 - y1 * z2 + z1 * y2,
+                         w2 * y1 - w1 * y2 - z1 * x2 + x1 * z2,
+                         w2 * z1 - w1 * z2 - x1 * y2 + y1 * x2])
+    sign = np.where(w < 0.0, -1.0, 1.0)
+    w, v = w * sign, v * sign[:, None]
+    norm_v = np.sqrt(np.einsum("ni,ni->n", v, v))
+    # angle / |v|, with its limit 2 / w as |v| -> 0
+    scale = np.where(norm_v > 1e-12, 2.0 * np.arctan2(norm_v, w) / np.where(norm_v > 1e-12, norm_v, 1.0), 2.0 / w)
+    return -v * scale[:, None]
 
 
 def nav_errors(est: Trajectory, truth: Trajectory, what: str = "solution") -> NavErrors:
@@ -116,5 +121,5 @@ def nav_errors(est: Trajectory, truth: Trajectory, what: str = "solution") -> Na
     return NavErrors(t_s=np.asarray(est.t_s, float), pos_ned_m=pos, vel_ned_m_s=vel, euler_rad=de, phi_rad=phi)
 
 
-__all__ = ["EvaluationError", "NavErrors", "attitude_phi", "dcm_series", "match_times", "nav_errors",
+__all__ = ["EvaluationError", "NavErrors", "attitude_phi", "dcm_series", "match_times", "nav_errors", "quat_series",
            "ned_difference", "wrap_pi", "dcm_from_euler"]
