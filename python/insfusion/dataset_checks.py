@@ -59,13 +59,15 @@ def _check_field(source: str, f: Field, a, n: int | None) -> int:
 
 
 def _rows(a: np.ndarray) -> np.ndarray:
-    return a.reshape(a.shape[0], int(np.prod(a.shape[1:]))).astype(float)   # also with no rows
+    return a.reshape(a.shape[0], int(np.prod(a.shape[1:]))).astype(float, copy=False)   # also with no rows
 
 
 def _check_finite(source: str, f: Field, a: np.ndarray) -> None:
     """Finite, or NaN where that means "not given"; the first bad sample named."""
     rows = _rows(a)
     ok = np.isfinite(rows) | (np.isnan(rows) if f.nan_means_missing else False)
+    if ok.all():   # the common case, without the per-row reduction
+        return
     bad = np.flatnonzero(~ok.all(axis=1))
     if bad.size:
         raise DatasetError(f"{source}: {f.sensor}.{f.name}: sample {bad[0]} is not finite")
@@ -76,6 +78,8 @@ def _check_magnitude(source: str, f: Field, a: np.ndarray) -> None:
     rows = _rows(a)
     with np.errstate(invalid="ignore"):
         wild = (np.abs(rows) > f.limit) | ((rows <= 0.0) if f.positive else False)
+    if not wild.any():
+        return
     bad = np.flatnonzero(wild.any(axis=1))
     if bad.size:
         v = ", ".join(f"{x:.6g}" for x in rows[bad[0]])
