@@ -53,11 +53,14 @@ def state_blocks(params: FilterParams, engine: str = "cpp") -> dict[str, int]:
     raise ValueError(f"unknown engine '{engine}'; expected one of {', '.join(ENGINES)}")
 
 
-def prepare(ds: Dataset, config: Config, engine: str = "cpp") -> EngineInputs:
+def prepare(ds: Dataset, config: Config, engine: str = "cpp", describe: bool = True) -> EngineInputs:
+    """The engine's inputs and the notes on how they were made; describe=False leaves out what
+    only the notes use (the IMU noise measured on the data, unless the filter takes it from there)."""
     ds, repeat_note = without_repeated_imu_samples(ds)
     check_dataset(ds)
     imu = ds.imu
-    config, noise_notes = with_measured_noise(config, ds)
+    config, noise_notes = (with_measured_noise(config, ds) if describe or config.imu.white_noise_from_data
+                           else (config, []))
     params = config.filter_params(ds.lever_arm_b_m)
     init, how = initial_state(ds, config, state_blocks(params, engine))
     notes = [how] + noise_notes + ([repeat_note] if repeat_note else [])
@@ -96,17 +99,20 @@ def run_engine(inputs: EngineInputs, engine: str = "cpp", smooth: bool = False) 
     return out
 
 
-def run(ds: Dataset, config: Config | None = None, engine: str = "cpp", smooth: bool = False):
+def run(ds: Dataset, config: Config | None = None, engine: str = "cpp", smooth: bool = False,
+        describe: bool = True):
     """Run the navigator on a dataset; returns the Solution (states, 1-sigma, biases, innovations),
     or with smooth=True the pair (filtered, smoothed): the smoothed Solution has the filter's rows
-    from the fixed-interval smoother (docs/algorithm.md §10) and shares its innovations."""
+    from the fixed-interval smoother (docs/algorithm.md §10) and shares its innovations.
+    describe=False: a run whose notes nobody reads (a Monte Carlo run) skips what only they need
+    (prepare); the solution is the same."""
     config = config or Config.preset("paper")
     interval_note = []
     if smooth and config.filter.covariance_interval_s > 0:   # the smoother needs P at every step (§8c)
         interval_note = [f"smoothing: the covariance propagated at every IMU step ([filter] covariance_interval_s = "
                          f"{config.filter.covariance_interval_s:g} applies to runs without the smoother)"]
         config = config.replace(filter=replace(config.filter, covariance_interval_s=0.0))
-    inputs = prepare(ds, config, engine)
+    inputs = prepare(ds, config, engine, describe)
     inputs.notes.extend(interval_note)
     out = run_engine(inputs, engine, smooth)
     consider_unestimated_errors(out, config, inputs.gnss)

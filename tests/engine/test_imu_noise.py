@@ -84,3 +84,19 @@ def test_running_with_the_measured_noise_keeps_the_filter_honest():
           f"configured noise {told.round(2)}, measured noise {measured.round(2)} (95 % bounds {lo:.2f}-{hi:.2f})")
     assert np.all(told > hi) and told[1] > 5 * hi
     assert np.all((measured > lo) & (measured < hi))
+
+
+@pytest.mark.parametrize("from_data", [False, True])
+def test_describe_false_gives_the_same_solution_without_the_noise_notes(from_data):
+    """A Monte Carlo run (describe=False) skips measuring the noise for the notes alone, but not
+    when the filter takes its noise from the data: the solution is the same either way."""
+    data = _noisy(insfusion.Config.preset("consumer"), 3.0)
+    ds = insfusion.simulate(data, mode="urban", seed=3, duration_s=120.0)
+    config = _from_data(insfusion.Config.preset("consumer"), from_data)
+    from insfusion.engine import run
+    described = run(ds, config)
+    quiet = run(ds, config, describe=False)
+    np.testing.assert_array_equal(quiet.std_euler_rad, described.std_euler_rad)
+    np.testing.assert_array_equal(quiet.trajectory.euler_rad, described.trajectory.euler_rad)
+    assert any("white noise measured" in n for n in described.notes)
+    assert any("white noise measured" in n for n in quiet.notes) == from_data

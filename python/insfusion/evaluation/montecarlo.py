@@ -64,12 +64,13 @@ def run_task(task: Task) -> dict:
         return err, ne, {"metrics": metrics_from_errors(err, task.skip_s),
                          "nees": {k: v[::step] for k, v in ne.items()}, "nis": nis_by_sensor(sol.innovations)}
 
-    sol, smoothed = run(ds, config, smooth=True) if task.smooth else (run(ds, config), None)
+    # the runs' notes are not kept: describe=False (the same solutions)
+    sol, smoothed = run(ds, config, smooth=True, describe=False) if task.smooth else (run(ds, config, describe=False), None)
     err, ne, own = evaluate(sol)
     out = {"mode": task.mode, "seed": task.seed, **own, "nees_t_s": err.t_s[::step]}
     if smoothed is not None:
         out["smoothed"] = evaluate(smoothed)[2]
-    out["compare"] = {name: evaluate(run(ds, other))[2] for name, other in task.compare}
+    out["compare"] = {name: evaluate(run(ds, other, describe=False))[2] for name, other in task.compare}
     g = gnss_errors(ds)
     out["gnss_metrics"] = None if g is None else metrics_from_errors(g, task.skip_s, GNSS_KEYS)
     ins = ins_only_trajectory(ds, config)
