@@ -163,13 +163,13 @@ class Navigator {
   /// Step 0 of §5a: the sample goes into the hard-iron sphere fit, which sets the hard-iron block.
   void learn_hard_iron(const MagSample& s, const Vec3& m_used_b, const Vec3& m_n_hat, bool magnitude_ok);
 
-  /// One block: statistics, gates (checks: the status of the checks made before, kUsed when
-  /// passed), sequential Joseph update, feedback (§6, §7).
-  /// Returns the block's status.
+  /// One block: statistics (st: the block's, already computed at the current P), gates (checks:
+  /// the status of the checks made before, kUsed when passed), sequential Joseph update, feedback
+  /// (§6, §7).
   template <int M>
-  void apply_block(double t_s, MeasurementKind kind, const MeasurementBlock<M, L::kSize>& m, double nis_gate,
-                   UpdateStatus checks, const StateVec* gain_mask = nullptr) {
-    const InnovationStats<M> st = innovation_stats(P_, m);
+  void apply_block(double t_s, MeasurementKind kind, const MeasurementBlock<M, L::kSize>& m,
+                   const InnovationStats<M>& st, double nis_gate, UpdateStatus checks,
+                   const StateVec* gain_mask = nullptr) {
     UpdateStatus status = checks;
     if (status == UpdateStatus::kUsed && nis_gate > 0.0 && st.nis > nis_gate) status = UpdateStatus::kGated;
     Vec3 z = Vec3::Constant(NAN), s_diag = Vec3::Constant(NAN);
@@ -177,6 +177,13 @@ class Navigator {
     s_diag.template head<M>() = st.s_diag;
     add_record(t_s, kind, status, z, s_diag, st.nis);
     if (status == UpdateStatus::kUsed) update(m, gain_mask);
+  }
+
+  /// The same, with the block's statistics computed here.
+  template <int M>
+  void apply_block(double t_s, MeasurementKind kind, const MeasurementBlock<M, L::kSize>& m, double nis_gate,
+                   UpdateStatus checks, const StateVec* gain_mask = nullptr) {
+    apply_block(t_s, kind, m, innovation_stats(P_, m), nis_gate, checks, gain_mask);
   }
 
   /// A GNSS block whose states start at index b (§8a): used within its gate; beyond it rejected,
@@ -495,10 +502,13 @@ void Navigator<L>::apply_mag(const MagSample& s) {
                                             : UpdateStatus::kUsed;
   const double white = s.white_scale * mp.white_T;
   const auto vector = magnetometer_block<L>(nav_, m_used_b, m_n_hat, white);
-  if (mp.fusion == MagFusion::kAuto && checks == UpdateStatus::kUsed)
-    update_auto_mode(mag_state_, s.t_s, innovation_stats(P_, vector).nis, mp);
+  // The vector block's statistics, computed once: for the mode choice and for the block itself.
+  const bool choosing = mp.fusion == MagFusion::kAuto && checks == UpdateStatus::kUsed;
+  InnovationStats<3> vector_stats;
+  if (choosing || !mag_heading_mode()) vector_stats = innovation_stats(P_, vector);
+  if (choosing) update_auto_mode(mag_state_, s.t_s, vector_stats.nis, mp);
   if (!mag_heading_mode()) {
-    apply_block(s.t_s, MeasurementKind::kMagnetometer, vector, mp.nis_gate, checks);
+    apply_block(s.t_s, MeasurementKind::kMagnetometer, vector, vector_stats, mp.nis_gate, checks);
     return;
   }
   const StateVec tilt_held = heading_gain_mask<L>();
