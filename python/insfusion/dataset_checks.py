@@ -66,11 +66,9 @@ def _check_finite(source: str, f: Field, a: np.ndarray) -> None:
     """Finite, or NaN where that means "not given"; the first bad sample named."""
     rows = _rows(a)
     ok = np.isfinite(rows) | (np.isnan(rows) if f.nan_means_missing else False)
-    if ok.all():   # the common case, without the per-row reduction
-        return
-    bad = np.flatnonzero(~ok.all(axis=1))
-    if bad.size:
-        raise DatasetError(f"{source}: {f.sensor}.{f.name}: sample {bad[0]} is not finite")
+    if not ok.all():
+        i = int(np.flatnonzero(~ok)[0]) // ok.shape[1]   # the first bad cell's row (row-major)
+        raise DatasetError(f"{source}: {f.sensor}.{f.name}: sample {i} is not finite")
 
 
 def _check_magnitude(source: str, f: Field, a: np.ndarray) -> None:
@@ -78,13 +76,11 @@ def _check_magnitude(source: str, f: Field, a: np.ndarray) -> None:
     rows = _rows(a)
     with np.errstate(invalid="ignore"):
         wild = (np.abs(rows) > f.limit) | ((rows <= 0.0) if f.positive else False)
-    if not wild.any():
-        return
-    bad = np.flatnonzero(wild.any(axis=1))
-    if bad.size:
-        v = ", ".join(f"{x:.6g}" for x in rows[bad[0]])
+    if wild.any():
+        i = int(np.flatnonzero(wild)[0]) // wild.shape[1]   # the first bad cell's row (row-major)
+        v = ", ".join(f"{x:.6g}" for x in rows[i])
         what = "positive values" if f.positive else "magnitudes"
-        raise DatasetError(f"{source}: {f.sensor}.{f.name}: sample {bad[0]} is ({v}): expected {what} up to "
+        raise DatasetError(f"{source}: {f.sensor}.{f.name}: sample {i} is ({v}): expected {what} up to "
                            f"{f.limit:g} {f.unit}")
 
 
