@@ -59,8 +59,7 @@ def prepare(ds: Dataset, config: Config, engine: str = "cpp", describe: bool = T
     ds, repeat_note = without_repeated_imu_samples(ds)
     check_dataset(ds)
     imu = ds.imu
-    config, noise_notes = (with_measured_noise(config, ds) if describe or config.imu.white_noise_from_data
-                           else (config, []))
+    config, noise_notes = with_measured_noise(config, ds, describe)
     params = config.filter_params(ds.lever_arm_b_m)
     init, how = initial_state(ds, config, state_blocks(params, engine))
     notes = [how] + noise_notes + ([repeat_note] if repeat_note else [])

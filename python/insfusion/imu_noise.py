@@ -110,14 +110,17 @@ def _lines(m: MeasuredNoise, spec: ImuSpec) -> list[str]:
         f"sample at {v.rate_hz:.1f} Hz; {configured_vibration}"]
 
 
-def with_measured_noise(config: Config, ds: Dataset) -> tuple[Config, list[str]]:
+def with_measured_noise(config: Config, ds: Dataset, describe: bool = True) -> tuple[Config, list[str]]:
     """The configuration the filter runs with, and what the summary says about the IMU noise.
 
     With [imu] white_noise_from_data the white noise and the vibration are each the larger of the
     configured and the measured, at the data's rate (the filter adds them in quadrature,
     Config.filter_params); otherwise the configuration stays and the summary warns when the data's
     white noise and vibration together are NOISIER_THAN_SPEC times the configured (the 1-sigma
-    would be optimistic)."""
+    would be optimistic). describe=False: for a run whose notes nobody reads, the noise is
+    measured only when the filter takes it from the data."""
+    if not describe and not config.imu.white_noise_from_data:
+        return config, []
     m = measure_imu_noise(ds)
     if m is None:
         return config, []

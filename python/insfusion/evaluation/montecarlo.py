@@ -65,7 +65,10 @@ def run_task(task: Task) -> dict:
                          "nees": {k: v[::step] for k, v in ne.items()}, "nis": nis_by_sensor(sol.innovations)}
 
     # the runs' notes are not kept: describe=False (the same solutions)
-    sol, smoothed = run(ds, config, smooth=True, describe=False) if task.smooth else (run(ds, config, describe=False), None)
+    if task.smooth:
+        sol, smoothed = run(ds, config, smooth=True, describe=False)
+    else:
+        sol, smoothed = run(ds, config, describe=False), None
     err, ne, own = evaluate(sol)
     out = {"mode": task.mode, "seed": task.seed, **own, "nees_t_s": err.t_s[::step]}
     if smoothed is not None:
