@@ -26,7 +26,7 @@ from functools import lru_cache
 
 import numpy as np
 
-DIRECT_MAX = 256              # up to this many points: exact evaluation of every point
+DIRECT_MAX = 16               # up to this many points (the smallest grid's nodes): every one evaluated
 GRID_STEP_DEG = 0.1
 GRID_STEP_HEIGHT_M = 1000.0
 MODEL_EPOCHS = (2010, 2015, 2020, 2025)
