@@ -43,15 +43,16 @@ template <class L>
 void error_model_jacobians(const NavState& nav, const Vec3& f_b, const Vec3& omega_ib_b, const ImuNoise& noise,
                            const MagErrorModel& mag, typename L::Mat& F, typename L::NoiseInput& G) {
   const double lat = nav.lat_rad, h = nav.height_m;
-  const double M = meridian_radius_m(lat), N = prime_vertical_radius_m(lat);
+  const EarthAt earth(lat);
+  const double M = earth.M_m, N = earth.N_m;
   const double rm = M + h, rn = N + h;
-  const double tan_lat = std::tan(lat), cos_lat = std::cos(lat), sin_lat = std::sin(lat);
+  const double tan_lat = earth.tan_lat(), cos_lat = earth.cos_lat, sin_lat = earth.sin_lat;
   const Vec3& v = nav.vel_n;
   const Mat3 C_nb = nav.q_nb.toRotationMatrix();
-  const Vec3 w_ie = omega_ie_n(lat);
-  const Vec3 w_en = omega_en_n(lat, h, v);
+  const Vec3 w_ie = earth.omega_ie_n();
+  const Vec3 w_en = earth.omega_en_n(h, v);
   const Vec3 f_n = C_nb * f_b;
-  const double gamma = normal_gravity_m_s2(lat, h);
+  const double gamma = earth.normal_gravity_m_s2(h);
 
   // Perturbations of the frame rates and of the position angles (radii held constant).
   Mat3 D_theta;  // dtheta = D_theta dr

@@ -27,11 +27,10 @@ struct SensorEstimates {
 /// Correct nav and est by the error x of layout L (§7); Rm, Rn and lat from before the correction.
 template <class L>
 void apply_feedback(const typename L::Vec& x, NavState& nav, SensorEstimates& est) {
-  const double rm = meridian_radius_m(nav.lat_rad) + nav.height_m;
-  const double rn = prime_vertical_radius_m(nav.lat_rad) + nav.height_m;
-  const double cos_lat = std::cos(nav.lat_rad);
+  const EarthAt earth(nav.lat_rad);
+  const double rm = earth.M_m + nav.height_m, rn = earth.N_m + nav.height_m;
   nav.lat_rad -= x(L::kPos) / rm;
-  nav.lon_rad -= x(L::kPos + 1) / (rn * cos_lat);
+  nav.lon_rad -= x(L::kPos + 1) / (rn * earth.cos_lat);
   nav.height_m += x(L::kPos + 2);
   nav.vel_n -= x.template segment<3>(L::kVel);
   nav.q_nb = (quat_from_rotvec(x.template segment<3>(L::kAtt)) * nav.q_nb).normalized();

@@ -26,9 +26,10 @@ struct ImuIncrement {
 
 /// One strapdown step over dt from `nav` with the increments `cur` and the previous `prev`.
 inline void mechanize(NavState& nav, const ImuIncrement& cur, const ImuIncrement& prev, double dt) {
-  const Vec3 w_ie_old = omega_ie_n(nav.lat_rad);
-  const Vec3 w_en_old = omega_en_n(nav.lat_rad, nav.height_m, nav.vel_n);
-  const Vec3 g_old = gravity_n(nav.lat_rad, nav.height_m);
+  const EarthAt earth_old(nav.lat_rad);
+  const Vec3 w_ie_old = earth_old.omega_ie_n();
+  const Vec3 w_en_old = earth_old.omega_en_n(nav.height_m, nav.vel_n);
+  const Vec3 g_old = earth_old.gravity_n(nav.height_m);
 
   // Velocity: rotation and sculling compensation in the body frame, frame rotation in NED.
   const Vec3 dv_rot_scul_b = cur.dvel_b + 0.5 * cur.dtheta_b.cross(cur.dvel_b) +
@@ -44,14 +45,14 @@ inline void mechanize(NavState& nav, const ImuIncrement& cur, const ImuIncrement
   const double h_old = nav.height_m, lat_old = nav.lat_rad;
   nav.height_m = h_old - 0.5 * (vel_old.z() + nav.vel_n.z()) * dt;
   const double h_mid = 0.5 * (h_old + nav.height_m);
-  nav.lat_rad = lat_old + 0.5 * (vel_old.x() + nav.vel_n.x()) * dt / (meridian_radius_m(lat_old) + h_mid);
+  nav.lat_rad = lat_old + 0.5 * (vel_old.x() + nav.vel_n.x()) * dt / (earth_old.M_m + h_mid);
   const double lat_mid = 0.5 * (lat_old + nav.lat_rad);
-  nav.lon_rad += 0.5 * (vel_old.y() + nav.vel_n.y()) * dt /
-                 ((prime_vertical_radius_m(lat_mid) + h_mid) * std::cos(lat_mid));
+  const EarthAt earth_mid(lat_mid);
+  nav.lon_rad += 0.5 * (vel_old.y() + nav.vel_n.y()) * dt / ((earth_mid.N_m + h_mid) * earth_mid.cos_lat);
 
   // Attitude: body rotation with coning, then the n-frame rotation at the midpoint.
   const Vec3 vel_mid = 0.5 * (vel_old + nav.vel_n);
-  const Vec3 zeta_mid = (omega_ie_n(lat_mid) + omega_en_n(lat_mid, h_mid, vel_mid)) * dt;
+  const Vec3 zeta_mid = (earth_mid.omega_ie_n() + earth_mid.omega_en_n(h_mid, vel_mid)) * dt;
   const Vec3 phi_b = cur.dtheta_b + prev.dtheta_b.cross(cur.dtheta_b) / 12.0;
   nav.q_nb = (quat_from_rotvec(-zeta_mid) * nav.q_nb * quat_from_rotvec(phi_b)).normalized();
 }
