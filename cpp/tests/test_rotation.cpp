@@ -33,6 +33,18 @@ TEST_CASE("quat_from_rotvec matches Rodrigues' formula, including tiny angles") 
   }
 }
 
+TEST_CASE("quat_from_rotvec's series below 0.01 rad agrees with sin and cos to rounding") {
+  // Angles on both sides of the series' limit, and one an IMU step typically turns by.
+  for (const double a : {1e-6, 1e-3, 0.0099, 0.00999999, 0.0100001, 0.05}) {
+    const Vec3 axis = Vec3(0.36, -0.48, 0.8);  // unit
+    const Vec3 r = a * axis;
+    const Quat q = quat_from_rotvec(r);
+    CHECK(std::abs(q.w() - std::cos(0.5 * a)) < 3e-16);
+    CHECK((q.vec() - std::sin(0.5 * a) * axis).norm() < 3e-16 * a);
+    CHECK(std::abs(q.norm() - 1.0) < 3e-16);
+  }
+}
+
 TEST_CASE("skew is the cross product") {
   const Vec3 a(1.0, -2.0, 0.5), b(0.3, 0.7, -1.1);
   CHECK((skew(a) * b - a.cross(b)).norm() < 1e-15);

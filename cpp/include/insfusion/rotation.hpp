@@ -23,13 +23,16 @@ inline Mat3 skew(const Vec3& a) {
   return s;
 }
 
-/// exp of a rotation vector: angle |r| about r/|r|.
+/// exp of a rotation vector: angle a = |r| about r/|r|, q = (cos(a/2), sin(a/2)/a r). Below
+/// a = 0.01 rad (an IMU step's rotation, nearly always) both from their Taylor series to a^4:
+/// the next terms, a^6/46080 and a^6/645120, are below 2.2e-17, under half an ulp of 1.
 inline Quat quat_from_rotvec(const Vec3& r) {
-  const double angle = r.norm();
-  if (angle < 1e-8) {
-    Quat q(1.0, 0.5 * r.x(), 0.5 * r.y(), 0.5 * r.z());
-    return q.normalized();
+  const double a2 = r.squaredNorm();
+  if (a2 < 1e-4) {
+    const double half_sinc = 0.5 - a2 / 48.0 + a2 * a2 / 3840.0;  // sin(a/2)/a
+    return Quat(1.0 - a2 / 8.0 + a2 * a2 / 384.0, half_sinc * r.x(), half_sinc * r.y(), half_sinc * r.z());
   }
+  const double angle = std::sqrt(a2);
   const double s = std::sin(0.5 * angle) / angle;
   return Quat(std::cos(0.5 * angle), s * r.x(), s * r.y(), s * r.z());
 }
