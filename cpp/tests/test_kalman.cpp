@@ -42,6 +42,23 @@ TEST_CASE("sequential scalar Joseph updates equal the vector Joseph update for d
   CHECK(st.nis == doctest::Approx(m.z.dot(S.inverse() * m.z)).epsilon(1e-12));
 }
 
+TEST_CASE("innovation statistics through H's nonzero columns equal the dense H P H^T + R") {
+  // A magnetometer-like H: two 3-column blocks, a column nonzero in one row only, the rest zero.
+  const StateMat P0 = random_covariance(5);
+  MeasurementBlock<3, kNumStates> m;
+  std::srand(17);
+  m.H.setZero();
+  m.H.middleCols<3>(kAtt) = Mat3::Random();
+  m.H.middleCols<3>(kAccelBias) = -Mat3::Identity();
+  m.H(1, kVel + 2) = 0.7;
+  m.z = Vec3(0.2, -0.6, 1.1);
+  m.r = Vec3(0.4, 0.9, 0.2);
+  const Mat3 S = m.H * P0 * m.H.transpose() + Mat3(m.r.asDiagonal());
+  const InnovationStats<3> st = innovation_stats(P0, m);
+  CHECK((st.s_diag - S.diagonal()).norm() < 1e-13 * S.norm());
+  CHECK(st.nis == doctest::Approx(m.z.dot(S.inverse() * m.z)).epsilon(1e-12));
+}
+
 TEST_CASE("with a gain mask, the rank-2 update equals the Joseph form applied row by row") {
   // K masked is not the optimal gain, so P - a a^T / s would be wrong: the Joseph form must hold
   // for any K, and the expansion the update uses must too.

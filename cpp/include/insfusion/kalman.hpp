@@ -7,6 +7,8 @@
 //             P = P - K a^T - a K^T + s K K^T = P + K v^T + v K^T,  v = (s/2) K - a
 #pragma once
 
+#include <array>
+
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
 
@@ -102,12 +104,20 @@ void kalman_predict_trapezoidal(Eigen::Matrix<double, N, N>& P, const Eigen::Mat
   symmetrize(P);
 }
 
-/// Innovation covariance diagonal and normalized innovation squared of a block.
+/// Innovation covariance diagonal and normalized innovation squared of a block, through the
+/// columns where H is not zero (a magnetometer block touches 9 of 21, GNSS position 3 or 6):
+///   P H^T = sum_j P_:j H_:j^T,  S = sum_j H_:j (P H^T)_j: + R  over those columns j.
 template <int M, int N>
 InnovationStats<M> innovation_stats(const Eigen::Matrix<double, N, N>& P, const MeasurementBlock<M, N>& m) {
   using MatM = Eigen::Matrix<double, M, M>;
-  const Eigen::Matrix<double, N, M> PHt = P * m.H.transpose();
-  MatM S = m.H * PHt;
+  std::array<int, N> cols;  // the columns where H is not zero
+  int n = 0;
+  for (int j = 0; j < N; ++j)
+    if (!(m.H.col(j).array() == 0.0).all()) cols[n++] = j;
+  Eigen::Matrix<double, N, M> PHt = Eigen::Matrix<double, N, M>::Zero();
+  for (int k = 0; k < n; ++k) PHt.noalias() += P.col(cols[k]) * m.H.col(cols[k]).transpose();
+  MatM S = MatM::Zero();
+  for (int k = 0; k < n; ++k) S.noalias() += m.H.col(cols[k]) * PHt.row(cols[k]);
   S.diagonal() += m.r;
   InnovationStats<M> st;
   st.s_diag = S.diagonal();
