@@ -163,5 +163,6 @@ TEST_CASE("the fused predictions equal Phi P Phi^T + Qd") {
     else
       kalman_predict_first_order(P, F, dt, process_noise(G, qc, dt));
     CHECK((P - expected).norm() < 1e-13 * expected.norm());
+    CHECK((P - P.transpose()).norm() == 0.0);
   }
 }

@@ -50,32 +50,43 @@ void kalman_predict(Eigen::Matrix<double, N, N>& P, const Eigen::Matrix<double, 
 /// Lead, Trail: the navigation rows are zero outside their first Lead and last Trail columns
 /// (a layout's F: the 15 base states, and the scale blocks at the end; the magnetometer blocks
 /// do not enter the dynamics); the defaults assume nothing.
+/// The navigation rows are formed column by column from F's nonzero columns, padded to 10 rows
+/// (five SSE2 pairs): for these shapes Eigen's general product spends more on packing its
+/// operands than on the products (a prediction took a tenth longer with it, micro-benchmarked).
 template <int N, int Lead = N, int Trail = 0>
 Eigen::Matrix<double, N, N> error_model_times(const Eigen::Matrix<double, N, N>& F,
                                               const Eigen::Matrix<double, N, N>& X) {
-  constexpr int kNav = 9;
+  constexpr int kNav = 9, kPadded = 10;
+  Eigen::Matrix<double, kPadded, Lead + Trail> F_nav;  // the navigation rows' nonzero columns
+  F_nav.template topLeftCorner<kNav, Lead>() = F.template topLeftCorner<kNav, Lead>();
+  if constexpr (Trail > 0) F_nav.template topRightCorner<kNav, Trail>() = F.template topRightCorner<kNav, Trail>();
+  F_nav.row(kNav).setZero();
   Eigen::Matrix<double, N, N> FX;
-  FX.template topRows<kNav>().noalias() = F.template topLeftCorner<kNav, Lead>() * X.template topRows<Lead>();
-  if constexpr (Trail > 0)
-    FX.template topRows<kNav>().noalias() += F.template topRightCorner<kNav, Trail>() * X.template bottomRows<Trail>();
+  for (int c = 0; c < N; ++c) {
+    Eigen::Matrix<double, kPadded, 1> col = F_nav.col(0) * X(0, c);
+    for (int k = 1; k < Lead; ++k) col.noalias() += F_nav.col(k) * X(k, c);
+    for (int k = 0; k < Trail; ++k) col.noalias() += F_nav.col(Lead + k) * X(N - Trail + k, c);
+    FX.col(c).template head<kNav>() = col.template head<kNav>();
+  }
   FX.template bottomRows<N - kNav>() = F.diagonal().template tail<N - kNav>().asDiagonal() * X.template bottomRows<N - kNav>();
   return FX;
 }
 
 /// First-order prediction with the trapezoidal Qd folded in, using the sparsity of F:
-///   Phi = I + F dt,  Phi (P + Q/2) Phi^T + Q/2 = A + dt (F A + (F A)^T) + dt^2 F (F A)^T + Q/2,
-///   A = P + Q/2 — the same as kalman_predict(P, Phi, Qd) up to rounding. Lead, Trail: as in
-/// error_model_times.
+///   Phi = I + F dt,  Phi (P + Q/2) Phi^T + Q/2 = A + Q/2 + D + D^T,
+///   A = P + Q/2,  D = dt F A + (dt^2 / 2) F A F^T  (F A F^T = F (F A)^T),
+/// the same as kalman_predict(P, Phi, Qd) up to rounding; D + D^T is symmetric by construction,
+/// Q only to rounding, so the lower triangle is mirrored. Lead, Trail: as in error_model_times.
 template <int N, int Lead = N, int Trail = 0>
 void kalman_predict_first_order(Eigen::Matrix<double, N, N>& P, const Eigen::Matrix<double, N, N>& F, double dt,
                                 const Eigen::Matrix<double, N, N>& Q) {
   P.noalias() += 0.5 * Q;
   const Eigen::Matrix<double, N, N> FA = error_model_times<N, Lead, Trail>(F, P);
-  const Eigen::Matrix<double, N, N> FAFt = error_model_times<N, Lead, Trail>(F, FA.transpose());
-  P.noalias() += dt * (FA + FA.transpose());
-  P.noalias() += (dt * dt) * FAFt;
+  Eigen::Matrix<double, N, N> D = dt * FA;
+  D.noalias() += (0.5 * dt * dt) * error_model_times<N, Lead, Trail>(F, FA.transpose());
   P.noalias() += 0.5 * Q;
-  symmetrize(P);
+  P += D + D.transpose();
+  P.template triangularView<Eigen::StrictlyUpper>() = P.transpose();
 }
 
 /// Phi = I + F dt + (F dt)^2 / 2 for the phi-model F of any layout, the square through
@@ -104,20 +115,32 @@ void kalman_predict_trapezoidal(Eigen::Matrix<double, N, N>& P, const Eigen::Mat
   symmetrize(P);
 }
 
+/// The columns where a block's H is not zero, in increasing order (a magnetometer block touches
+/// 9 of 21, or 3 of 15; GNSS position 3 or 6).
+template <int N>
+struct ColumnSupport {
+  std::array<int, N> cols;
+  int n = 0;
+};
+
+template <int M, int N>
+ColumnSupport<N> nonzero_columns(const Eigen::Matrix<double, M, N>& H) {
+  ColumnSupport<N> sup;
+  for (int j = 0; j < N; ++j)
+    if (!(H.col(j).array() == 0.0).all()) sup.cols[sup.n++] = j;
+  return sup;
+}
+
 /// Innovation covariance diagonal and normalized innovation squared of a block, through the
-/// columns where H is not zero (a magnetometer block touches 9 of 21, GNSS position 3 or 6):
-///   P H^T = sum_j P_:j H_:j^T,  S = sum_j H_:j (P H^T)_j: + R  over those columns j.
+/// columns j where H is not zero:  P H^T = sum_j P_:j H_:j^T,  S = sum_j H_:j (P H^T)_j: + R.
 template <int M, int N>
 InnovationStats<M> innovation_stats(const Eigen::Matrix<double, N, N>& P, const MeasurementBlock<M, N>& m) {
   using MatM = Eigen::Matrix<double, M, M>;
-  std::array<int, N> cols;  // the columns where H is not zero
-  int n = 0;
-  for (int j = 0; j < N; ++j)
-    if (!(m.H.col(j).array() == 0.0).all()) cols[n++] = j;
+  const ColumnSupport<N> sup = nonzero_columns(m.H);
   Eigen::Matrix<double, N, M> PHt = Eigen::Matrix<double, N, M>::Zero();
-  for (int k = 0; k < n; ++k) PHt.noalias() += P.col(cols[k]) * m.H.col(cols[k]).transpose();
+  for (int k = 0; k < sup.n; ++k) PHt.noalias() += P.col(sup.cols[k]) * m.H.col(sup.cols[k]).transpose();
   MatM S = MatM::Zero();
-  for (int k = 0; k < n; ++k) S.noalias() += m.H.col(cols[k]) * PHt.row(cols[k]);
+  for (int k = 0; k < sup.n; ++k) S.noalias() += m.H.col(sup.cols[k]) * PHt.row(sup.cols[k]);
   S.diagonal() += m.r;
   InnovationStats<M> st;
   st.s_diag = S.diagonal();
@@ -128,18 +151,30 @@ InnovationStats<M> innovation_stats(const Eigen::Matrix<double, N, N>& P, const 
 /// Sequential scalar Joseph updates of x and P by the rows of the block; gain_mask (0 or 1 per
 /// state, nullptr: all 1) holds the gain of some states at zero (§5, §5a). Each row is one
 /// symmetric rank-2 update of P's lower triangle (the header's expansion of the Joseph form, exact
-/// for any K, masked or not); the upper triangle is mirrored once after the last row.
+/// for any K, masked or not); the upper triangle is mirrored once after the last row. a = P h^T
+/// is summed over h's nonzero entries from the lower triangle: column j below the diagonal, row
+/// j left of it.
 template <int M, int N>
 void kalman_update(Eigen::Matrix<double, N, 1>& x, Eigen::Matrix<double, N, N>& P, const MeasurementBlock<M, N>& m,
                    const Eigen::Matrix<double, N, 1>* gain_mask = nullptr) {
   using Vec = Eigen::Matrix<double, N, 1>;
+  const ColumnSupport<N> sup = nonzero_columns(m.H);
   for (int i = 0; i < M; ++i) {
-    const Eigen::Matrix<double, 1, N> h = m.H.row(i);
-    const Vec a = P.template selfadjointView<Eigen::Lower>() * h.transpose();   // P h^T
-    const double s = h.dot(a) + m.r(i);
+    Vec a = Vec::Zero();
+    double hx = 0.0;
+    for (int k = 0; k < sup.n; ++k) {
+      const int j = sup.cols[k];
+      const double h_j = m.H(i, j);
+      if (h_j == 0.0) continue;
+      a.tail(N - j).noalias() += h_j * P.col(j).tail(N - j);
+      a.head(j).noalias() += h_j * P.row(j).head(j).transpose();
+      hx += h_j * x(j);
+    }
+    double s = m.r(i);
+    for (int k = 0; k < sup.n; ++k) s += m.H(i, sup.cols[k]) * a(sup.cols[k]);
     Vec K = a / s;
     if (gain_mask) K.array() *= gain_mask->array();
-    x += K * (m.z(i) - h.dot(x));
+    x += K * (m.z(i) - hx);
     P.template selfadjointView<Eigen::Lower>().rankUpdate(K, (0.5 * s) * K - a);
   }
   P.template triangularView<Eigen::StrictlyUpper>() = P.transpose();
