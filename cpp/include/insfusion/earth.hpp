@@ -29,11 +29,12 @@ constexpr double kM = kOmegaE * kOmegaE * kA * kA * kB / kGM;
 /// at two latitudes per step; with a sin, cos or tan per term its step took a quarter longer.
 struct EarthAt {
   double sin_lat, cos_lat;
+  double sqrt_w;    // sqrt(1 - e2 sin^2 L), shared by M, N and gamma0
   double M_m, N_m;  // meridian and prime-vertical radii of curvature
 
   explicit EarthAt(double lat_rad) : sin_lat(std::sin(lat_rad)), cos_lat(std::cos(lat_rad)) {
     const double w = 1.0 - wgs84::kE2 * sin_lat * sin_lat;
-    const double sqrt_w = std::sqrt(w);
+    sqrt_w = std::sqrt(w);
     M_m = wgs84::kA * (1.0 - wgs84::kE2) / (w * sqrt_w);
     N_m = wgs84::kA / sqrt_w;
   }
@@ -44,7 +45,7 @@ struct EarthAt {
   double normal_gravity_m_s2(double height_m) const {
     using namespace wgs84;
     const double s2 = sin_lat * sin_lat;
-    const double gamma0 = kGammaE * (1.0 + kSomiglianaK * s2) / std::sqrt(1.0 - kE2 * s2);
+    const double gamma0 = kGammaE * (1.0 + kSomiglianaK * s2) / sqrt_w;
     return gamma0 * (1.0 - 2.0 / kA * (1.0 + kF + kM - 2.0 * kF * s2) * height_m +
                      3.0 * height_m * height_m / (kA * kA));
   }
