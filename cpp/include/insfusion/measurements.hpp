@@ -39,11 +39,11 @@ struct MagSample {
 
 template <class L>
 MeasurementBlock<3, L::kSize> gnss_position_block(const NavState& nav, const Vec3& lever_b, const GnssFix& fix) {
-  const double rm = meridian_radius_m(nav.lat_rad) + nav.height_m;
-  const double rn = prime_vertical_radius_m(nav.lat_rad) + nav.height_m;
+  const EarthAt earth(nav.lat_rad);
+  const double rm = earth.M_m + nav.height_m, rn = earth.N_m + nav.height_m;
   const Vec3 lever_n = nav.q_nb * lever_b;
   MeasurementBlock<3, L::kSize> m;
-  m.z = Vec3((nav.lat_rad - fix.lat_rad) * rm, (nav.lon_rad - fix.lon_rad) * rn * std::cos(nav.lat_rad),
+  m.z = Vec3((nav.lat_rad - fix.lat_rad) * rm, (nav.lon_rad - fix.lon_rad) * rn * earth.cos_lat,
              -(nav.height_m - fix.height_m)) + lever_n;
   m.H.setZero();
   m.H.template block<3, 3>(0, L::kPos) = Mat3::Identity();
@@ -57,7 +57,8 @@ template <class L>
 MeasurementBlock<3, L::kSize> gnss_velocity_block(const NavState& nav, const Vec3& lever_b, const Vec3& omega_ib_b,
                                                   const GnssFix& fix) {
   const Mat3 C_nb = nav.q_nb.toRotationMatrix();
-  const Vec3 w_in = omega_ie_n(nav.lat_rad) + omega_en_n(nav.lat_rad, nav.height_m, nav.vel_n);
+  const EarthAt earth(nav.lat_rad);
+  const Vec3 w_in = earth.omega_ie_n() + earth.omega_en_n(nav.height_m, nav.vel_n);
   const Vec3 omega_nb_b = omega_ib_b - C_nb.transpose() * w_in;
   const Vec3 lever_vel_n = C_nb * omega_nb_b.cross(lever_b);
   const Mat3 C_lever = -C_nb * skew(lever_b);  // d(lever velocity) / d(body-rate error)
