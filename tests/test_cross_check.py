@@ -418,12 +418,31 @@ def test_gnss_velocity_block(case, layout):
     check("measurements.gnss_velocity.r", r, np.diag(R_ref), FUNC_RTOL)
 
 
+# §5b: the Jacobian's attitude 7 deg from the state's (about an arbitrary axis), or the state's own
+JACOBIAN_TURN = ref_rot.quat_from_rotvec(np.radians(7.0) * np.array([0.36, -0.48, 0.8]))
+jacobian_param = pytest.mark.parametrize("anchored", [False, True], ids=["at_state", "anchored"])
+
+
+def _jacobian_attitude(case, anchored):
+    """(the q_jacobian_nb argument of the core, the C_nb_jacobian of the reference)"""
+    if not anchored:
+        return None, None
+    q = ref_rot.quat_multiply(JACOBIAN_TURN, case.q_nb)
+    return q, ref_rot.dcm_from_quat(q)
+
+
 @case_param
 @layout_param
-def test_magnetometer_block(case, layout):
+@jacobian_param
+def test_magnetometer_block(case, layout, anchored):
     params = dataclasses.replace(_with_layout(FUNC_PARAMS, layout), mag_white_T=0.3e-6)
-    z, H, r = core.magnetometer_block(*case.core_state(), case.m_b, case.m_n, params)
-    z_ref, H_ref, R_ref = ref_meas.magnetometer_vector(case.nav, case.m_b, case.m_n, params.mag_white_T, layout)
+    q_j, C_j = _jacobian_attitude(case, anchored)
+    z, H, r = core.magnetometer_block(*case.core_state(), case.m_b, case.m_n, params, q_j)
+    z_ref, H_ref, R_ref = ref_meas.magnetometer_vector(case.nav, case.m_b, case.m_n, params.mag_white_T, layout,
+                                                       C_j)
+    if anchored:   # the anchor moves H, never z
+        z_state, H_state, _ = ref_meas.magnetometer_vector(case.nav, case.m_b, case.m_n, params.mag_white_T, layout)
+        assert np.array_equal(z_state, z_ref) and np.abs(H_state[:, 6:9] - H_ref[:, 6:9]).max() > 1e-8
     # z = C_bn m_n - m_b is a difference of nearly equal fields: scaled by the field
     check("measurements.magnetometer.z", z, z_ref, FUNC_RTOL, scale=np.linalg.norm(case.m_n))
     check_blocks("measurements.magnetometer.H", H, H_ref, FUNC_RTOL)
@@ -432,11 +451,13 @@ def test_magnetometer_block(case, layout):
 
 @case_param
 @layout_param
-def test_magnetometer_heading_block(case, layout):
+@jacobian_param
+def test_magnetometer_heading_block(case, layout, anchored):
     params = dataclasses.replace(_with_layout(FUNC_PARAMS, layout), mag_white_T=0.3e-6)
-    z, H, r = core.magnetometer_heading_block(*case.core_state(), case.m_b, case.m_n, params)
+    q_j, C_j = _jacobian_attitude(case, anchored)
+    z, H, r = core.magnetometer_heading_block(*case.core_state(), case.m_b, case.m_n, params, q_j)
     z_ref, H_ref, R_ref = ref_meas.magnetometer_heading(case.nav, case.m_b, case.m_n, params.mag_white_T,
-                                                        params.field_error_sigma_T, layout)
+                                                        params.field_error_sigma_T, layout, C_j)
     check("measurements.magnetometer_heading.z", z, z_ref, FUNC_RTOL, scale=np.pi)
     for name, cols in (("att", slice(6, 9)), *((b, layout[b]) for b in ("mag_bias", "field_error") if layout.has(b))):
         check(f"measurements.magnetometer_heading.H.{name}", H[:, cols], H_ref[:, cols], FUNC_RTOL)

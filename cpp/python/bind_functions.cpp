@@ -150,24 +150,35 @@ void bind_functions(py::module_& m) {
                 gnss_velocity_block<decltype(layout)>(nav_from(lat, lon, h, vel_n, q_nb), lever_b, omega_ib_b, f));
           });
         });
-  m.def("magnetometer_block", [](double lat, double lon, double h, const Vec3& vel_n, const Eigen::Vector4d& q_nb,
-                                 const Vec3& m_used_b, const Vec3& m_n_hat, const py::object& params_obj) {
+  // q_jacobian_nb (w, x, y, z): the attitude of H's attitude-dependent columns (§5b); None = q_nb
+  const auto jacobian_attitude = [](const NavState& nav, const py::object& q_jacobian_nb) {
+    if (q_jacobian_nb.is_none()) return nav.q_nb;
+    const auto q = q_jacobian_nb.cast<Eigen::Vector4d>();
+    return Quat(q(0), q(1), q(2), q(3)).normalized();
+  };
+  m.def("magnetometer_block", [=](double lat, double lon, double h, const Vec3& vel_n, const Eigen::Vector4d& q_nb,
+                                 const Vec3& m_used_b, const Vec3& m_n_hat, const py::object& params_obj,
+                                 const py::object& q_jacobian_nb) {
     const FilterParams p = params_from_py(params_obj);
+    const NavState nav = nav_from(lat, lon, h, vel_n, q_nb);
     return with_layout(p.layout, [&](auto layout) {
-      return block_to_py(
-          magnetometer_block<decltype(layout)>(nav_from(lat, lon, h, vel_n, q_nb), m_used_b, m_n_hat, p.mag.white_T));
+      return block_to_py(magnetometer_block<decltype(layout)>(nav, m_used_b, m_n_hat, p.mag.white_T,
+                                                              jacobian_attitude(nav, q_jacobian_nb)));
     });
-  });
-  m.def("magnetometer_heading_block", [](double lat, double lon, double h, const Vec3& vel_n,
+  }, py::arg("lat"), py::arg("lon"), py::arg("h"), py::arg("vel_n"), py::arg("q_nb"), py::arg("m_used_b"),
+     py::arg("m_n_hat"), py::arg("params"), py::arg("q_jacobian_nb") = py::none());
+  m.def("magnetometer_heading_block", [=](double lat, double lon, double h, const Vec3& vel_n,
                                          const Eigen::Vector4d& q_nb, const Vec3& m_used_b, const Vec3& m_n_hat,
-                                         const py::object& params_obj) {
+                                         const py::object& params_obj, const py::object& q_jacobian_nb) {
     const FilterParams p = params_from_py(params_obj);
+    const NavState nav = nav_from(lat, lon, h, vel_n, q_nb);
     return with_layout(p.layout, [&](auto layout) {
-      return block_to_py(magnetometer_heading_block<decltype(layout)>(nav_from(lat, lon, h, vel_n, q_nb), m_used_b,
-                                                                      m_n_hat, p.mag.white_T,
-                                                                      p.mag.errors.field_sigma_T));
+      return block_to_py(magnetometer_heading_block<decltype(layout)>(nav, m_used_b, m_n_hat, p.mag.white_T,
+                                                                      p.mag.errors.field_sigma_T,
+                                                                      jacobian_attitude(nav, q_jacobian_nb)));
     });
-  });
+  }, py::arg("lat"), py::arg("lon"), py::arg("h"), py::arg("vel_n"), py::arg("q_nb"), py::arg("m_used_b"),
+     py::arg("m_n_hat"), py::arg("params"), py::arg("q_jacobian_nb") = py::none());
   m.def("magnetometer_magnitude_block", [](const Vec3& m_used_b, const Vec3& m_n_hat, const Eigen::MatrixXd& P,
                                            const py::object& params_obj) {
     const FilterParams p = params_from_py(params_obj);

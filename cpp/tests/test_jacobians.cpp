@@ -342,10 +342,10 @@ TEST_CASE_TEMPLATE("each measurement H matches the numerical Jacobian of its mod
   SUBCASE("magnetometer, 3-axis") {
     const auto fn = [&](const typename L::Vec& x) {
       const Perturbed p = perturb<L>(t, x);
-      return Vec3(magnetometer_block<L>(nav_of(t, p), p.m_used_b, p.m_n_hat, 0.4e-6).z);
+      return Vec3(magnetometer_block<L>(nav_of(t, p), p.m_used_b, p.m_n_hat, 0.4e-6, nav_of(t, p).q_nb).z);
     };
     CHECK(fn(zero).norm() < 1e-18);
-    const auto H = magnetometer_block<L>(at_truth, none.m_used_b, none.m_n_hat, 0.4e-6).H;
+    const auto H = magnetometer_block<L>(at_truth, none.m_used_b, none.m_n_hat, 0.4e-6, at_truth.q_nb).H;
     // Entries ~5e-5 T/rad and ~1 (T/T); the model is exactly linear in x_mb and x_fe, and the
     // central difference of the rotation is exact to O(phi^2) ~ 1e-10 relative.
     CHECK((H - numerical_jacobian<L, 3>(fn)).cwiseAbs().maxCoeff() < 1e-10);
@@ -354,10 +354,10 @@ TEST_CASE_TEMPLATE("each measurement H matches the numerical Jacobian of its mod
     const auto fn = [&](const typename L::Vec& x) {
       const Perturbed p = perturb<L>(t, x);
       return Eigen::Matrix<double, 1, 1>(
-          magnetometer_heading_block<L>(nav_of(t, p), p.m_used_b, p.m_n_hat, 0.4e-6, Vec3::Zero()).z);
+          magnetometer_heading_block<L>(nav_of(t, p), p.m_used_b, p.m_n_hat, 0.4e-6, Vec3::Zero(), nav_of(t, p).q_nb).z);
     };
     CHECK(std::abs(fn(zero)(0)) < 1e-12);
-    const auto H = magnetometer_heading_block<L>(at_truth, none.m_used_b, none.m_n_hat, 0.4e-6, Vec3::Zero()).H;
+    const auto H = magnetometer_heading_block<L>(at_truth, none.m_used_b, none.m_n_hat, 0.4e-6, Vec3::Zero(), at_truth.q_nb).H;
     const auto Hn = numerical_jacobian<L, 1>(fn);
     INFO("H:\n" << H << "\nnumerical:\n" << Hn);
     // Attitude entries ~1 rad/rad, field entries ~5e4 rad/T: 1e-6 relative to each.
@@ -377,9 +377,9 @@ TEST_CASE("the heading block's R: noise over the horizontal field, plus the decl
   const Vec3 m_b = t.C.transpose() * t.field_n_T;
   const Vec3 sigma_field(137e-9, 89e-9, 141e-9);
   const double mh2 = t.field_n_T.head<2>().squaredNorm();
-  const auto with_state = magnetometer_heading_block<StateLayout<true, true, false>>(s, m_b, t.field_n_T, 0.4e-6, sigma_field);
+  const auto with_state = magnetometer_heading_block<StateLayout<true, true, false>>(s, m_b, t.field_n_T, 0.4e-6, sigma_field, s.q_nb);
   CHECK(with_state.r(0) == doctest::Approx(0.16e-12 / mh2).epsilon(1e-12));
-  const auto without = magnetometer_heading_block<Layout15>(s, m_b, t.field_n_T, 0.4e-6, sigma_field);
+  const auto without = magnetometer_heading_block<Layout15>(s, m_b, t.field_n_T, 0.4e-6, sigma_field, s.q_nb);
   // var(D) = (m_E^2 s_N^2 + m_N^2 s_E^2) / mh2^2: the declination's variance from the field's.
   const double m_n = t.field_n_T.x(), m_e = t.field_n_T.y();
   const double var_decl = (m_e * m_e * 137e-9 * 137e-9 + m_n * m_n * 89e-9 * 89e-9) / (mh2 * mh2);

@@ -73,27 +73,29 @@ MeasurementBlock<3, L::kSize> gnss_velocity_block(const NavState& nav, const Vec
   return m;
 }
 
-/// The 3-axis model on the compensated sample m_used and the filter's field m_n_hat (§5).
+/// The 3-axis model on the compensated sample m_used and the filter's field m_n_hat (§5): z at
+/// nav's attitude, H's attitude-dependent columns at q_jacobian_nb (§5b; nav.q_nb for the plain EKF).
 template <class L>
 MeasurementBlock<3, L::kSize> magnetometer_block(const NavState& nav, const Vec3& m_used_b, const Vec3& m_n_hat,
-                                                 double mag_white_T) {
-  const Mat3 C_bn = nav.q_nb.toRotationMatrix().transpose();
+                                                 double mag_white_T, const Quat& q_jacobian_nb) {
+  const Mat3 C_bn_J = q_jacobian_nb.toRotationMatrix().transpose();
   MeasurementBlock<3, L::kSize> m;
-  m.z = C_bn * m_n_hat - m_used_b;
+  m.z = nav.q_nb.toRotationMatrix().transpose() * m_n_hat - m_used_b;
   m.H.setZero();
-  m.H.template block<3, 3>(0, L::kAtt) = -C_bn * skew(m_n_hat);
+  m.H.template block<3, 3>(0, L::kAtt) = -C_bn_J * skew(m_n_hat);
   if constexpr (L::kHasMagBias) m.H.template block<3, 3>(0, at<L::kMagBias>()) = -Mat3::Identity();
-  if constexpr (L::kHasFieldError) m.H.template block<3, 3>(0, at<L::kFieldError>()) = -C_bn;
+  if constexpr (L::kHasFieldError) m.H.template block<3, 3>(0, at<L::kFieldError>()) = -C_bn_J;
   m.r.setConstant(mag_white_T * mag_white_T);
   return m;
 }
 
-/// Heading only (§5): one row, the yaw of the tilt-compensated field against the declination.
-/// Its gain must be held at zero on the tilt (heading_gain_mask()).
+/// Heading only (§5): one row, the yaw of the tilt-compensated field against the declination, z at
+/// nav's attitude, the hard iron's column at q_jacobian_nb (§5b). Its gain must be held at zero on
+/// the tilt (heading_gain_mask()).
 template <class L>
 MeasurementBlock<1, L::kSize> magnetometer_heading_block(const NavState& nav, const Vec3& m_used_b,
                                                          const Vec3& m_n_hat, double mag_white_T,
-                                                         const Vec3& field_sigma_T) {
+                                                         const Vec3& field_sigma_T, const Quat& q_jacobian_nb) {
   const Mat3 C_nb = nav.q_nb.toRotationMatrix();
   const double mh2 = m_n_hat.x() * m_n_hat.x() + m_n_hat.y() * m_n_hat.y();
   const Eigen::RowVector3d J(-m_n_hat.y() / mh2, m_n_hat.x() / mh2, 0.0);  // gradient of the azimuth
@@ -101,7 +103,7 @@ MeasurementBlock<1, L::kSize> magnetometer_heading_block(const NavState& nav, co
   m.z(0) = wrap_pi(azimuth_rad(C_nb * m_used_b) - azimuth_rad(m_n_hat));
   m.H.setZero();
   m.H.template block<1, 3>(0, L::kAtt) = J * skew(m_n_hat);
-  if constexpr (L::kHasMagBias) m.H.template block<1, 3>(0, at<L::kMagBias>()) = J * C_nb;
+  if constexpr (L::kHasMagBias) m.H.template block<1, 3>(0, at<L::kMagBias>()) = J * q_jacobian_nb.toRotationMatrix();
   m.r(0) = mag_white_T * mag_white_T / mh2;
   if constexpr (L::kHasFieldError)
     m.H.template block<1, 3>(0, at<L::kFieldError>()) = J;

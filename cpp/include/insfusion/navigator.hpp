@@ -501,7 +501,7 @@ void Navigator<L>::apply_mag(const MagSample& s) {
                               : !dip_ok     ? UpdateStatus::kGatedDip
                                             : UpdateStatus::kUsed;
   const double white = s.white_scale * mp.white_T;
-  const auto vector = magnetometer_block<L>(nav_, m_used_b, m_n_hat, white);
+  const auto vector = magnetometer_block<L>(nav_, m_used_b, m_n_hat, white, nav_.q_nb);
   // The vector block's statistics, computed once: for the mode choice and for the block itself.
   const bool choosing = mp.fusion == MagFusion::kAuto && checks == UpdateStatus::kUsed;
   InnovationStats<3> vector_stats;
@@ -513,7 +513,7 @@ void Navigator<L>::apply_mag(const MagSample& s) {
   }
   const StateVec tilt_held = heading_gain_mask<L>();
   apply_block(s.t_s, MeasurementKind::kMagHeading,
-              magnetometer_heading_block<L>(nav_, m_used_b, m_n_hat, white, mp.errors.field_sigma_T),
+              magnetometer_heading_block<L>(nav_, m_used_b, m_n_hat, white, mp.errors.field_sigma_T, nav_.q_nb),
               mp.heading_nis_gate, checks, mp.heading_holds_tilt ? &tilt_held : nullptr);
   // In heading mode the magnetometer blocks go on learning from the field strength (§5a).
   if constexpr (L::kHasMagBias || L::kHasFieldError) apply_magnitude(s, checks);

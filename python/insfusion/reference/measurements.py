@@ -67,18 +67,22 @@ def gnss_velocity(state: NavState, lever_b: np.ndarray, omega_ib_b: np.ndarray,
 
 
 def magnetometer_vector(state: NavState, m_used_b_T: np.ndarray, m_n_hat_T: np.ndarray,
-                        sigma_T: float, layout: Layout = LAYOUT_15):
+                        sigma_T: float, layout: Layout = LAYOUT_15,
+                        C_nb_jacobian: np.ndarray | None = None):
     """3-axis magnetometer (§5): the compensated sample m_used = m_b - bm_hat (body, T) against
     the filter's field m_n_hat = m_n_model + en_hat (NED, T). From
-    m_used = C_bn (m_n_hat + x_fe) + x_mb + w and C_nb_hat^T = C_nb^T (I + [phi x])."""
+    m_used = C_bn (m_n_hat + x_fe) + x_mb + w and C_nb_hat^T = C_nb^T (I + [phi x]).
+    z at the state's attitude; H's attitude-dependent columns at C_nb_jacobian (§5b; None: the
+    state's)."""
     C_nb = state.C_nb
+    C_J = C_nb if C_nb_jacobian is None else C_nb_jacobian
     z = C_nb.T @ m_n_hat_T - m_used_b_T
     H = np.zeros((3, layout.n))
-    H[:, ATT] = -C_nb.T @ skew(m_n_hat_T)
+    H[:, ATT] = -C_J.T @ skew(m_n_hat_T)
     if layout.has("mag_bias"):
         H[:, layout["mag_bias"]] = -np.eye(3)
     if layout.has("field_error"):
-        H[:, layout["field_error"]] = -C_nb.T
+        H[:, layout["field_error"]] = -C_J.T
     R = sigma_T**2 * np.eye(3)
     return z, H, R
 
@@ -104,12 +108,13 @@ def wrap_pi(angle_rad: float) -> float:
 
 def magnetometer_heading(state: NavState, m_used_b_T: np.ndarray, m_n_hat_T: np.ndarray,
                          sigma_T: float, field_error_sigma_T: np.ndarray,
-                         layout: Layout = LAYOUT_15):
+                         layout: Layout = LAYOUT_15, C_nb_jacobian: np.ndarray | None = None):
     """Heading-only magnetometer, 1 row (§5): the azimuth of the sample put in NED by the INS
     attitude, u = C_nb m_used, minus the azimuth of the filter's field m_n_hat. To first order
     u = m_n_hat + x_fe + [m_n_hat x] phi + C_nb x_mb and z = J (u - m_n_hat).
     R = sigma^2 / mh2, plus the declination variance J diag(field_error_sigma^2) J^T of the
-    field model when the layout has no field-error block (§5)."""
+    field model when the layout has no field-error block (§5). The hard iron's column at
+    C_nb_jacobian (§5b; None: the state's attitude)."""
     C_nb = state.C_nb
     u_n = C_nb @ m_used_b_T
     z = np.array([wrap_pi(azimuth_rad(u_n) - azimuth_rad(m_n_hat_T))])
@@ -119,7 +124,7 @@ def magnetometer_heading(state: NavState, m_used_b_T: np.ndarray, m_n_hat_T: np.
     H = np.zeros((1, layout.n))
     H[0, ATT] = J @ skew(m_n_hat_T)               # = [m_D m_N / mh2, m_D m_E / mh2, -1]
     if layout.has("mag_bias"):
-        H[0, layout["mag_bias"]] = J @ C_nb
+        H[0, layout["mag_bias"]] = J @ (C_nb if C_nb_jacobian is None else C_nb_jacobian)
     if layout.has("field_error"):
         H[0, layout["field_error"]] = J
     r = sigma_T**2 / mh2
