@@ -738,6 +738,15 @@ LAYOUT_VARIANTS = {
                     **_MAG_CHECKS},
     "mag_auto": {"mag_bias_states": True, "field_error_states": True, "mag_fusion": MAG_FUSION_AUTO,
                  "mag_auto_window_s": 0.02, **_MAG_CHECKS},
+    # §5b: the Jacobian at an anchored attitude while "still", here by thresholds the moving
+    # scenario (5-23 m/s, body rates to 0.4 rad/s) crosses both ways (vector), or is always inside
+    # (heading: only the 5 deg turn re-anchors)
+    "mag_anchor_vector": {"mag_bias_states": True, "field_error_states": True, **_MAG_CHECKS,
+                          "mag_anchor_turn_rad": np.radians(5.0), "mag_anchor_still_speed_m_s": 15.0,
+                          "mag_anchor_still_rate_rad_s": 0.3},
+    "mag_anchor_heading": {"mag_bias_states": True, "field_error_states": True, "mag_fusion": MAG_FUSION_HEADING,
+                           **_MAG_CHECKS, "mag_anchor_turn_rad": np.radians(5.0), "mag_anchor_still_speed_m_s": 100.0,
+                           "mag_anchor_still_rate_rad_s": 10.0},
     "field_error_only": {"field_error_states": True},
     "heading_15": {"mag_fusion": MAG_FUSION_HEADING, "mag_heading_nis_gate": 6.63},
     "scale_factors": {"scale_factor_states": True, "gyro_scale_sigma": 1e-3, "accel_scale_sigma": 2e-3},
@@ -1052,6 +1061,9 @@ def test_run_layout_variants_exercise_their_rules(variant, scenario, _run_cache)
         assert heading_t.size > 0 and rec[kind == KIND_MAG, 0].max() > heading_t.max()
     if params.mag_dip_gate_rad > 0:
         assert np.any(status == STATUS_GATED_MAGNITUDE)             # the 30 % too strong sample
+    if name.startswith("mag_anchor_"):      # the anchor changes the run (a vacuous variant would not)
+        plain = _run(scenario, _run_cache, name.replace("mag_anchor_", "mag_blocks_" if "vector" in name else "mag_"))[3]
+        assert np.abs(r["nav"][:, 7:10] - plain["nav"][:, 7:10]).max() > 1e-9
     if name == "scale_factors":
         assert r["extra"].shape[1] == 6 and np.abs(r["extra"][-1] - r["extra"][0]).max() > 0
     # every optional block moved away from its initial estimate: the comparison is not vacuous

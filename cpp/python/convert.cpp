@@ -53,6 +53,9 @@ FilterParams params_from_py(const py::handle& obj) {
   p.mag.dip_gate_rad = get_number(obj, "mag_dip_gate_rad");
   p.mag.auto_window_s = get_number(obj, "mag_auto_window_s");
   p.mag.learned_fraction = get_number(obj, "mag_learned_fraction");
+  p.mag.anchor.turn_rad = get_number(obj, "mag_anchor_turn_rad");
+  p.mag.anchor.still_rate_rad_s = get_number(obj, "mag_anchor_still_rate_rad_s");
+  p.mag.anchor.still_speed_m_s = get_number(obj, "mag_anchor_still_speed_m_s");
   const double fusion = get_number(obj, "mag_fusion");
   if (fusion != 0.0 && fusion != 1.0 && fusion != 2.0)
     throw py::value_error("field 'mag_fusion': expected 0 (vector), 1 (heading) or 2 (auto)");
@@ -83,6 +86,8 @@ FilterParams params_from_py(const py::handle& obj) {
       {"gyro_scale_sigma", p.noise.gyro_scale_sigma}, {"accel_scale_sigma", p.noise.accel_scale_sigma},
       {"mag_bias_sigma_T", p.mag.errors.bias_sigma_T}, {"mag_dip_gate_rad", p.mag.dip_gate_rad},
       {"mag_heading_nis_gate", p.mag.heading_nis_gate}, {"mag_learned_fraction", p.mag.learned_fraction},
+      {"mag_anchor_turn_rad", p.mag.anchor.turn_rad}, {"mag_anchor_still_rate_rad_s", p.mag.anchor.still_rate_rad_s},
+      {"mag_anchor_still_speed_m_s", p.mag.anchor.still_speed_m_s},
       {"gnss_pos_nis_gate", p.gnss_pos_nis_gate},     {"gnss_vel_nis_gate", p.gnss_vel_nis_gate},
       {"gnss_reset_after_s", p.gnss_reset_after_s}, {"covariance_interval_s", p.covariance_interval_s}};
   for (const auto& [name, value] : non_negative)

@@ -159,6 +159,14 @@ class FilterSpec:
     mag_learned_fraction: float = _num(0.1, 0.0, 1.0, doc="the attitude learns from the magnetometer once the hard "
                                        "iron's 1-sigma is down to this fraction of the horizontal field; until then "
                                        "only the field strength is fused (docs/algorithm.md §5a)")
+    mag_anchor_turn_deg: float = _num(30.0, 0.0, 180.0, doc="while the vehicle stands still, evaluate the "
+                                      "magnetometer's attitude Jacobian at an anchored attitude, re-anchored when the "
+                                      "estimate has turned this far from it (docs/algorithm.md §5b); 0 = always at "
+                                      "the estimate")
+    mag_anchor_still_rate_deg_s: float = _num(2.0, 0.0, doc="standing still, for mag_anchor_turn_deg: the compensated "
+                                              "body rate at most this")
+    mag_anchor_still_speed_m_s: float = _num(0.5, 0.0, doc="standing still, for mag_anchor_turn_deg: the speed at "
+                                             "most this")
     gnss_gate_sigma: float = _num(5.0, 0.0, doc="reject a GNSS position or velocity fix whose NIS is as unlikely, "
                                   "for consistent data, as a deviation of this many sigma of one normal variable "
                                   "(5: p = 5.7e-7, NIS > 31.8 at 3 dof), 0 = off")
@@ -405,4 +413,7 @@ class Config:
             mag_heading_nis_gate=same_tail_gate(flt.mag_nis_gate, 3, 1),
             mag_auto_window_s=flt.mag_auto_window_s,
             mag_learned_fraction=flt.mag_learned_fraction,
+            mag_anchor_turn_rad=math.radians(flt.mag_anchor_turn_deg),
+            mag_anchor_still_rate_rad_s=math.radians(flt.mag_anchor_still_rate_deg_s),
+            mag_anchor_still_speed_m_s=flt.mag_anchor_still_speed_m_s,
         )

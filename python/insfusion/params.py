@@ -68,6 +68,11 @@ class FilterParams:
     mag_heading_nis_gate: float = 0.0      # chi-square threshold (1 dof), 0 = off
     mag_auto_window_s: float = 10.0
     mag_learned_fraction: float = 0.1     # horizontal hard-iron 1-sigma / horizontal field below which it is learned
+    # §5b: the magnetometer's H at an anchored attitude while the vehicle stands still (speed and
+    # compensated body rate at most these), until the estimate turns this far from it (0 = off)
+    mag_anchor_turn_rad: float = 0.0
+    mag_anchor_still_rate_rad_s: float = 0.035
+    mag_anchor_still_speed_m_s: float = 0.5
 
 
 @dataclass

@@ -15,6 +15,7 @@
 #include <utility>
 
 #include "insfusion/error_model.hpp"
+#include "insfusion/mag_anchor.hpp"
 #include "insfusion/rotation.hpp"
 
 namespace insfusion {
@@ -32,6 +33,7 @@ struct MagnetometerParams {
   double auto_window_s = 10.0;
   double learned_fraction = 0.1;     // horizontal hard-iron 1-sigma / horizontal field below which the attitude learns
   bool heading_holds_tilt = true;    // heading mode's gain held off roll and pitch (§5a); the smoother's pass releases it (§10)
+  MagAnchorParams anchor;            // the attitude of H's attitude columns (§5b)
   MagErrorModel errors;
 };
 

@@ -18,6 +18,7 @@
 #include "insfusion/feedback.hpp"
 #include "insfusion/kalman.hpp"
 #include "insfusion/layout.hpp"
+#include "insfusion/mag_anchor.hpp"
 #include "insfusion/magnetometer.hpp"
 #include "insfusion/measurements.hpp"
 #include "insfusion/mechanization.hpp"
@@ -242,6 +243,7 @@ class Navigator {
   ImuIncrement prev_;
   Vec3 omega_ib_b_ = Vec3::Zero();
   MagFusionState mag_state_;
+  MagAnchor mag_anchor_;
   DeferredSums deferred_;
   RejectionRun pos_rejections_, vel_rejections_;
   int covariance_repairs_ = 0;
@@ -281,6 +283,7 @@ void Navigator<L>::reset(const InitialState& init) {
   omega_ib_b_.setZero();
   mag_state_ = MagFusionState{};
   mag_state_.t_prev_s = init.t_s;
+  mag_anchor_ = MagAnchor{nav_.q_nb};
   deferred_ = DeferredSums{};
   deferred_.t_P_s = init.t_s;
   pos_rejections_ = vel_rejections_ = RejectionRun{};
@@ -501,7 +504,9 @@ void Navigator<L>::apply_mag(const MagSample& s) {
                               : !dip_ok     ? UpdateStatus::kGatedDip
                                             : UpdateStatus::kUsed;
   const double white = s.white_scale * mp.white_T;
-  const auto vector = magnetometer_block<L>(nav_, m_used_b, m_n_hat, white, nav_.q_nb);
+  const double speed_sigma = std::sqrt(std::max(P_.template block<3, 3>(L::kVel, L::kVel).trace(), 0.0));
+  const Quat q_jacobian_nb = mag_anchor_.jacobian_attitude(nav_.q_nb, nav_.vel_n, speed_sigma, omega_ib_b_, mp.anchor);
+  const auto vector = magnetometer_block<L>(nav_, m_used_b, m_n_hat, white, q_jacobian_nb);
   // The vector block's statistics, computed once: for the mode choice and for the block itself.
   const bool choosing = mp.fusion == MagFusion::kAuto && checks == UpdateStatus::kUsed;
   InnovationStats<3> vector_stats;
@@ -513,7 +518,7 @@ void Navigator<L>::apply_mag(const MagSample& s) {
   }
   const StateVec tilt_held = heading_gain_mask<L>();
   apply_block(s.t_s, MeasurementKind::kMagHeading,
-              magnetometer_heading_block<L>(nav_, m_used_b, m_n_hat, white, mp.errors.field_sigma_T, nav_.q_nb),
+              magnetometer_heading_block<L>(nav_, m_used_b, m_n_hat, white, mp.errors.field_sigma_T, q_jacobian_nb),
               mp.heading_nis_gate, checks, mp.heading_holds_tilt ? &tilt_held : nullptr);
   // In heading mode the magnetometer blocks go on learning from the field strength (§5a).
   if constexpr (L::kHasMagBias || L::kHasFieldError) apply_magnitude(s, checks);

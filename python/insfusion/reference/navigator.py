@@ -45,8 +45,9 @@ from . import earth, error_model, kalman, magnetometer, measurements
 from .error_model import ACCEL_BIAS, ATT, GYRO_BIAS, K_ATT, POS, VEL
 from .covariance_health import check_finite, repair_covariance
 from .layout import Layout, layout_of
+from .mag_anchor import MagAnchor
 from .mechanization import NavState, strapdown_step
-from .rotation import euler_from_dcm, quat_from_rotvec, quat_multiply, quat_normalize
+from .rotation import dcm_from_quat, euler_from_dcm, quat_from_rotvec, quat_multiply, quat_normalize
 
 PENDING_CAPACITY = 64  # §8
 
@@ -298,6 +299,8 @@ class Navigator:
         # §5a step 0, §8: the hard-iron sphere fit of the learning phase under way and its open
         # bin (None: no phase)
         self._hard_iron_fit: magnetometer.HardIronFit | None = None
+        # §5b: the attitude of the magnetometer's Jacobian, anchored at the initial state
+        self._mag_anchor = MagAnchor(self._state.q_nb)
         # §8a: per GNSS block (by record kind), the time of the first fix of its current run of
         # rejections, NaN when the run is empty
         self._gnss_since_s = {kind: np.nan for kind in GNSS_RESET_BLOCKS}
@@ -702,8 +705,11 @@ class Navigator:
         failed_check = magnetometer.check_status(magnitude.passes, dip_passes)
         # §5a.3-4: the vector block and its nis, which the auto mode follows over the samples
         # that passed both checks (elsewhere its statistics have no use but the vector record)
+        # §5b: H's attitude-dependent columns at the anchored attitude
+        C_nb_jacobian = dcm_from_quat(self._mag_anchor.jacobian_attitude(
+            self._state.q_nb, self._state.v_n, self._P[VEL, VEL], self._omega_ib_b, p))
         vector_block = measurements.magnetometer_vector(self._state, m_used_b_T, m_n_hat_T,
-                                                        sample.sigma_T, L)
+                                                        sample.sigma_T, L, C_nb_jacobian)
         if p.mag_fusion == MAG_FUSION_AUTO and failed_check is None:
             _, nis_vector = kalman.innovation_statistics(self._P, *vector_block)
             self._mag_mode = magnetometer.next_mode(self._mag_mode, p, t_s, nis_vector)
@@ -712,7 +718,8 @@ class Navigator:
             self._mag_block(t_s, KIND_MAG, *vector_block, p.mag_nis_gate, failed_check)
             return
         z, H, R = measurements.magnetometer_heading(self._state, m_used_b_T, m_n_hat_T,
-                                                    sample.sigma_T, p.field_error_sigma_T, L)
+                                                    sample.sigma_T, p.field_error_sigma_T, L,
+                                                    C_nb_jacobian)
         self._mag_block(t_s, KIND_MAG_HEADING, z, H, R, p.mag_heading_nis_gate, failed_check,
                         HEADING_ZERO_GAIN_ROWS if self._heading_holds_tilt else ())
         if self._has_mag_block:
