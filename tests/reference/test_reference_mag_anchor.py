@@ -21,14 +21,14 @@ def _turned(deg, axis=(0.0, 0.0, 1.0)):
 def test_standing_still_the_anchor_is_held_while_the_estimate_moves():
     a = MagAnchor(Q0)
     for deg in (1.0, 5.0, 12.0, 29.0):
-        assert np.array_equal(a.jacobian_attitude(_turned(deg), *STILL, PARAMS), Q0)
+        assert np.array_equal(a.follow(_turned(deg), *STILL, PARAMS), Q0)
 
 
 def test_past_the_turn_angle_it_moves_to_the_estimate():
     a = MagAnchor(Q0)
     q = _turned(31.0, axis=(0.6, 0.0, 0.8))
-    assert np.array_equal(a.jacobian_attitude(q, *STILL, PARAMS), q)
-    assert np.array_equal(a.jacobian_attitude(_turned(45.0, axis=(0.6, 0.0, 0.8)), *STILL, PARAMS), q)   # 14 deg on
+    assert np.array_equal(a.follow(q, *STILL, PARAMS), q)
+    assert np.array_equal(a.follow(_turned(45.0, axis=(0.6, 0.0, 0.8)), *STILL, PARAMS), q)   # 14 deg on
 
 
 @pytest.mark.parametrize("v_n, omega", [
@@ -38,13 +38,13 @@ def test_past_the_turn_angle_it_moves_to_the_estimate():
 def test_in_motion_it_follows_the_estimate(v_n, omega):
     a = MagAnchor(Q0)
     q = _turned(2.0)
-    assert np.array_equal(a.jacobian_attitude(q, v_n, P_VV, omega, PARAMS), q)
+    assert np.array_equal(a.follow(q, v_n, P_VV, omega, PARAMS), q)
 
 
 def test_a_speed_inside_three_sigma_of_zero_counts_as_still():
     a = MagAnchor(Q0)
     P_uncertain = np.eye(3) * 0.2**2           # sqrt(tr) = 0.35 m/s: 0.5 + 1.04 m/s allowed
-    assert np.array_equal(a.jacobian_attitude(_turned(3.0), np.array([1.2, 0.5, 0.0]), P_uncertain,
+    assert np.array_equal(a.follow(_turned(3.0), np.array([1.2, 0.5, 0.0]), P_uncertain,
                                               np.zeros(3), PARAMS), Q0)
 
 
@@ -52,7 +52,7 @@ def test_off_it_is_the_estimate():
     a = MagAnchor(Q0)
     off = FilterParams(mag_anchor_turn_rad=0.0)
     q = _turned(3.0)
-    assert a.jacobian_attitude(q, *STILL, off) is q
+    assert a.follow(q, *STILL, off) is q
 
 
 def test_rotation_angle():

@@ -229,6 +229,12 @@ class Navigator {
   /// Closed loop: correct the navigation state and every estimate, reset x (§7).
   void feedback(const StateVec& x);
 
+  /// §5b: the anchor after this IMU step or before this magnetometer sample; returns q_J.
+  Quat follow_mag_anchor() {
+    const double speed_sigma = std::sqrt(std::max(P_.template block<3, 3>(L::kVel, L::kVel).trace(), 0.0));
+    return mag_anchor_.follow(nav_.q_nb, nav_.vel_n, speed_sigma, omega_ib_b_, params_.mag.anchor);
+  }
+
   void add_record(double t_s, MeasurementKind kind, UpdateStatus status, const Vec3& z, const Vec3& s_diag,
                   double nis);
 
@@ -401,6 +407,7 @@ void Navigator<L>::propagate(const Vec3& dtheta_raw_b, const Vec3& dvel_raw_b, d
   mechanize(nav_, cur, prev_, dt);
   omega_ib_b_ = cur.dtheta_b / dt;
   prev_ = cur;
+  follow_mag_anchor();
   if (deferring()) {  // P waits for the end of the interval (§8c)
     deferred_.add_step(cur.dtheta_b, cur.dvel_b, var_att, var_vel);
     return;
@@ -504,8 +511,7 @@ void Navigator<L>::apply_mag(const MagSample& s) {
                               : !dip_ok     ? UpdateStatus::kGatedDip
                                             : UpdateStatus::kUsed;
   const double white = s.white_scale * mp.white_T;
-  const double speed_sigma = std::sqrt(std::max(P_.template block<3, 3>(L::kVel, L::kVel).trace(), 0.0));
-  const Quat q_jacobian_nb = mag_anchor_.jacobian_attitude(nav_.q_nb, nav_.vel_n, speed_sigma, omega_ib_b_, mp.anchor);
+  const Quat q_jacobian_nb = follow_mag_anchor();
   const auto vector = magnetometer_block<L>(nav_, m_used_b, m_n_hat, white, q_jacobian_nb);
   // The vector block's statistics, computed once: for the mode choice and for the block itself.
   const bool choosing = mp.fusion == MagFusion::kAuto && checks == UpdateStatus::kUsed;

@@ -579,6 +579,7 @@ class Navigator:
         self._dtheta_prev_b = dtheta_b
         self._dvel_prev_b = dvel_b
         self._omega_ib_b = dtheta_b / dt_s
+        self._follow_mag_anchor()
         if self._covariance_interval_s > 0.0:
             # §8c: P waits for the end of the interval (_propagate_interval)
             self._increment_sums.add(dtheta_b, dvel_b, var_att, var_vel)
@@ -588,6 +589,11 @@ class Navigator:
             if self._nodes is not None:   # §10: Phi_j and P-_{j+1}
                 self._nodes.open_next(Phi, self._P)
         self._t_s = t_new_s
+
+    def _follow_mag_anchor(self) -> np.ndarray:
+        """§5b: the anchor after this IMU step or before this magnetometer sample; returns q_J."""
+        return self._mag_anchor.follow(self._state.q_nb, self._state.v_n, self._P[VEL, VEL],
+                                       self._omega_ib_b, self.params)
 
     def _propagate_covariance(self, dt_s: float, f_b: np.ndarray, omega_ib_b: np.ndarray,
                               var_att: float, var_vel: float, second_order: bool) -> np.ndarray:
@@ -706,8 +712,7 @@ class Navigator:
         # §5a.3-4: the vector block and its nis, which the auto mode follows over the samples
         # that passed both checks (elsewhere its statistics have no use but the vector record)
         # §5b: H's attitude-dependent columns at the anchored attitude
-        C_nb_jacobian = dcm_from_quat(self._mag_anchor.jacobian_attitude(
-            self._state.q_nb, self._state.v_n, self._P[VEL, VEL], self._omega_ib_b, p))
+        C_nb_jacobian = dcm_from_quat(self._follow_mag_anchor())
         vector_block = measurements.magnetometer_vector(self._state, m_used_b_T, m_n_hat_T,
                                                         sample.sigma_T, L, C_nb_jacobian)
         if p.mag_fusion == MAG_FUSION_AUTO and failed_check is None:
