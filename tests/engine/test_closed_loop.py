@@ -130,10 +130,13 @@ def test_without_magnetometer_the_summary_says_so_and_heading_sigma_grows():
     assert any("no magnetometer" in line for line in without.notes)
     # At rest heading is observable only through the magnetometer, once its hard iron is known:
     # a calibrated magnetometer (1 uT prior; the simulator's, which adds no iron here, says it is)
-    # steers the heading from the first sample ...
+    # steers the heading from the first sample, down to what the hard iron's prior allows at rest
+    # (1 uT across 17.6 uT of horizontal field: 3.3 deg, docs/algorithm.md §5b; 3.0 deg with the
+    # initial prior) against 11.7 deg without it. The factor was 5 while the Jacobian at the
+    # estimate let the 1-sigma fall below that bound (1.5 deg).
     assert ds.mag.calibrated
     calibrated = insfusion.run(ds, config)
-    assert without.std_euler_rad[-1, 2] > 5.0 * calibrated.std_euler_rad[-1, 2]
+    assert without.std_euler_rad[-1, 2] > 3.0 * calibrated.std_euler_rad[-1, 2]
     # ... an uncalibrated one (10 uT prior) never leaves the learning phase at rest (docs/algorithm.md
     # §5a step 0: a vehicle at rest tells nothing of its hard iron), and says so
     uncalibrated = insfusion.run(dataclasses.replace(ds, mag=dataclasses.replace(ds.mag, calibrated=False)), config)
