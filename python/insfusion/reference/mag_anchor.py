@@ -1,8 +1,9 @@
 """The attitude of the magnetometer's Jacobian (docs/algorithm.md §5b): an anchor q_a, held while
 the vehicle stands still, q_J = q_a. After every IMU step and before each magnetometer sample the
-anchor moves to the estimate, q_a = q_nb, unless the vehicle is still (|v_n| <= still speed + 3 sqrt(tr P_vv) and the
-compensated body rate |omega_ib_b| <= still rate), and also when the estimate has turned from the anchor by more than
-the turn angle, angle(q_a^-1 q_nb) > turn, angle(q) = 2 atan2(|q_vec|, |q_w|)."""
+anchor moves to the estimate, q_a = q_nb, unless the vehicle is still (|v_n| <= still speed
++ 3 sqrt(tr P_vv) and the compensated body rate |omega_ib_b| <= still rate), and also when the
+estimate has turned from the anchor by more than the turn angle, angle(q_a^-1 q_nb) > turn,
+angle(q) = 2 atan2(|q_vec|, |q_w|)."""
 from __future__ import annotations
 
 import numpy as np
@@ -23,8 +24,8 @@ class MagAnchor:
     def __init__(self, q_nb: np.ndarray):
         self.q_anchor_nb = np.array(q_nb, dtype=float)
 
-    def follow(self, q_nb: np.ndarray, v_n: np.ndarray, P_vv: np.ndarray,
-                          omega_ib_b: np.ndarray, params) -> np.ndarray:
+    def follow(self, q_nb: np.ndarray, v_n: np.ndarray, P_vv: np.ndarray, omega_ib_b: np.ndarray,
+               params) -> np.ndarray:
         """q_J for the estimate (q_nb, v_n with its covariance P_vv) at the compensated body rate
         omega_ib_b (rad/s); params: FilterParams (mag_anchor_*). mag_anchor_turn_rad = 0: q_nb."""
         if not params.mag_anchor_turn_rad > 0.0:
