@@ -2,7 +2,11 @@
 # Install what insfusion needs on a Debian machine, and the package itself into a virtual
 # environment in the clone (.venv), so that Debian's own python3 (PEP 668) works as well as any
 # other; as root, or as a user with sudo for the system packages.
-#   system (apt):  Eigen, doctest, CMake, Ninja, g++, python3-venv, python3-dev
+#   system (apt):  Eigen, doctest, CMake, Ninja, clang and g++ (its C++ library), python3-venv,
+#                  python3-dev
+#   the compiler:  $CXX, default clang++: it compiles the core's Eigen templates in half the time
+#                  g++ takes (5.7 against 11 min for the wheel and the C++ tests on 2 cores), and
+#                  its code runs as fast (README, Dependencies); CXX=g++ works as well
 #   .venv:         made with $PYTHON (default: the first python3 on PATH); reused while it works
 #   the package:   built once as a wheel (build/dist), installed into .venv with its test extras
 # INSFUSION_WITH_TESTS=1 (tools/run_tests.sh) builds the C++ unit tests in the same CMake tree
@@ -15,7 +19,8 @@ SUDO=""
 export DEBIAN_FRONTEND=noninteractive
 $SUDO apt-get update -qq
 $SUDO apt-get install -y -qq --no-install-recommends \
-  libeigen3-dev doctest-dev cmake ninja-build g++ python3-venv python3-dev >/dev/null
+  libeigen3-dev doctest-dev cmake ninja-build clang g++ python3-venv python3-dev >/dev/null
+export CXX="${CXX:-clang++}"
 
 PYTHON="${PYTHON:-python3}"
 if ! .venv/bin/python -c "import sys" >/dev/null 2>&1; then
