@@ -1,6 +1,6 @@
 // The per-sample path allocates nothing: every operator new is counted while the batch
-// driver runs over a log with GNSS and magnetometer updates, and while the late-fix navigator
-// (§8d) replays.
+// driver runs over a log with GNSS and magnetometer updates, while the late-fix navigator
+// (§8d) replays, and while an indefinite covariance is repaired (§8b).
 #include <doctest/doctest.h>
 
 #include <atomic>
@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "insfusion/batch.hpp"
+#include "insfusion/covariance_health.hpp"
 #include "insfusion/delayed_fixes.hpp"
 
 namespace {
@@ -109,5 +110,20 @@ TEST_CASE("the late-fix navigator makes no heap allocation after its constructio
   }
   g_counting = false;
   CHECK(nav.replays() == 30);
+  CHECK(g_allocations.load() == 0);
+}
+
+TEST_CASE("the covariance repair of the largest layout makes no heap allocation (§8b)") {
+  using Mat = Eigen::Matrix<double, kMaxStates, kMaxStates>;
+  Mat P = Mat::Identity();
+  P(0, kMaxStates - 1) = P(kMaxStates - 1, 0) = 1.02;   // |correlation| > 1: indefinite
+  P(4, 4) = -0.5;                                       // and a negative variance
+  g_allocations = 0;
+  g_counting = true;
+  const bool repaired = repair_covariance(P);
+  g_counting = false;
+  CHECK(repaired);
+  CHECK(P(4, 4) == 0.5);
+  CHECK(Eigen::LLT<Mat>(P + 1e-12 * Mat::Identity()).info() == Eigen::Success);
   CHECK(g_allocations.load() == 0);
 }

@@ -7,40 +7,27 @@
 // and a negative variance to its magnitude with its correlations dropped.
 #pragma once
 
-#include <cmath>
-
 #include <Eigen/Cholesky>
-#include <Eigen/Eigenvalues>
+#include <Eigen/Core>
+
+#include "insfusion/layout.hpp"
 
 namespace insfusion {
 
 constexpr double kIndefiniteTolerance = 1e-9;
 
+/// The repair of a P (at most kMaxStates square) that has no Cholesky factor: its negative
+/// variances, then its correlation matrix's eigenvalues below -kIndefiniteTolerance; returns
+/// whether it changed P. Rare, so it is compiled once for every size (covariance_health.cpp, on
+/// matrices of bounded size: no allocation) rather than once per state layout.
+bool repair_indefinite_covariance(Eigen::Ref<Eigen::MatrixXd> P);
+
 /// Repairs P in place when it is not healthy; returns whether it did. P must be finite.
 template <int N>
 bool repair_covariance(Eigen::Matrix<double, N, N>& P) {
-  using Mat = Eigen::Matrix<double, N, N>;
-  using Vec = Eigen::Matrix<double, N, 1>;
-  if (Eigen::LLT<Mat>(P).info() == Eigen::Success) return false;  // positive definite: the common case
-  bool repaired = false;
-  for (int i = 0; i < N; ++i) {
-    if (P(i, i) < 0.0) {
-      const double v = -P(i, i);
-      P.row(i).setZero();
-      P.col(i).setZero();
-      P(i, i) = v;
-      repaired = true;
-    }
-  }
-  Vec d = P.diagonal().cwiseSqrt();
-  const Vec inv_d = (d.array() > 0.0).select(d.cwiseInverse(), Vec::Zero());
-  const Mat C = inv_d.asDiagonal() * P * inv_d.asDiagonal();
-  const Eigen::SelfAdjointEigenSolver<Mat> eig(C);
-  if (eig.eigenvalues().minCoeff() >= -kIndefiniteTolerance) return repaired;
-  const Mat C_fixed = eig.eigenvectors() * eig.eigenvalues().cwiseMax(0.0).asDiagonal() * eig.eigenvectors().transpose();
-  P = d.asDiagonal() * C_fixed * d.asDiagonal();
-  P = 0.5 * (P + P.transpose()).eval();
-  return true;
+  static_assert(N <= kMaxStates, "repair_indefinite_covariance works on at most kMaxStates states");
+  if (Eigen::LLT<Eigen::Matrix<double, N, N>>(P).info() == Eigen::Success) return false;  // the common case
+  return repair_indefinite_covariance(P);
 }
 
 }  // namespace insfusion

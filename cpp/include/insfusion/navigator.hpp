@@ -10,8 +10,6 @@
 #include <stdexcept>
 #include <string>
 
-#include <Eigen/Eigenvalues>
-
 #include "insfusion/covariance_health.hpp"
 #include "insfusion/covariance_interval.hpp"
 #include "insfusion/error_model.hpp"
@@ -205,9 +203,12 @@ class Navigator {
   bool hard_iron_learned(const Vec3& m_n_hat) const {
     if constexpr (L::kHasMagBias) {
       constexpr int b = at<L::kMagBias>();
-      const Mat3 C_nb = nav_.q_nb.toRotationMatrix();
-      const Eigen::Matrix2d P_h = (C_nb * P_.template block<3, 3>(b, b) * C_nb.transpose()).template topLeftCorner<2, 2>();
-      const double sd = std::sqrt(std::max(Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(P_h).eigenvalues()(1), 0.0));
+      // C_hb: the north and east rows of C_nb
+      const Eigen::Matrix<double, 2, 3> C_hb = nav_.q_nb.toRotationMatrix().template topRows<2>();
+      const Eigen::Matrix2d P_h = C_hb * P_.template block<3, 3>(b, b) * C_hb.transpose();
+      // the larger eigenvalue of [[p, r], [r, q]]: (p + q) / 2 + hypot((p - q) / 2, r)
+      const double p = P_h(0, 0), q = P_h(1, 1), r = 0.5 * (P_h(0, 1) + P_h(1, 0));
+      const double sd = std::sqrt(std::max(0.5 * (p + q) + std::hypot(0.5 * (p - q), r), 0.0));
       return sd <= params_.mag.learned_fraction * std::hypot(m_n_hat.x(), m_n_hat.y());
     } else {
       return true;
