@@ -1,10 +1,10 @@
 """The Euler-angle 1-sigma in solution.csv: the Jacobian from phi to (roll, pitch, yaw) that
-euler_covariance uses, against a numerical one from scipy's rotations (independent of ours)."""
+euler_std uses, against a numerical one from scipy's rotations (independent of ours)."""
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from insfusion.solution import euler_covariance
+from insfusion.solution import euler_std
 
 
 def _euler_from_dcm(C_nb: np.ndarray) -> np.ndarray:
@@ -32,7 +32,7 @@ def test_euler_covariance_matches_numerical_jacobian(seed):
                              rng.uniform(-np.pi, np.pi, 8)])
     A = rng.normal(size=(8, 3, 3))
     P_att = A @ np.transpose(A, (0, 2, 1)) * 1e-4
-    got = euler_covariance(euler, P_att)
+    got = euler_std(euler, P_att)
     for i in range(8):
         J = _numerical_jacobian(euler[i])
-        np.testing.assert_allclose(got[i], J @ P_att[i] @ J.T, rtol=1e-6, atol=1e-12)
+        np.testing.assert_allclose(got[i], np.sqrt(np.diag(J @ P_att[i] @ J.T)), rtol=1e-6, atol=1e-12)
