@@ -1,6 +1,8 @@
 """Strapdown mechanization (docs/algorithm.md §3) against closed-form motions of the INS
 equations: a vehicle at rest on the rotating Earth (Schuler oscillation of an initial tilt) and
 a vehicle driving due east along the equator (a great circle)."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -38,8 +40,7 @@ def test_schuler_oscillation_of_a_tilt_at_rest():
         # time constant ~570 s, i.e. ~e^19 over 3 h, and the (1 - cos tilt) g it is fed would
         # reach kilometres, coupling back into the horizontal channels through R + h and the
         # Coriolis terms. Holding h and vD at truth (0 here) isolates the horizontal dynamics.
-        state.height_m = h
-        state.v_n[2] = 0.0
+        state = dataclasses.replace(state, height_m=h, v_n=state.v_n * [1.0, 1.0, 0.0])
         v_east[k], v_north[k] = state.v_n[1], state.v_n[0]
     t = dt * np.arange(1, n_steps + 1)
 

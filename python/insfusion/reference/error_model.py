@@ -14,7 +14,7 @@ import numpy as np
 
 from . import earth
 from .layout import LAYOUT_15, Layout, layout_of
-from .rotation import skew
+from .rotation import I3, skew
 
 # Error-state indices of the five blocks every layout has (§0); the sizes of the 15-state layout
 # (the optional blocks and the sizes of the others: layout.py)
@@ -75,7 +75,7 @@ def system_matrix(lat_rad: float, height_m: float, v_n: np.ndarray, C_nb: np.nda
     F = np.zeros((layout.n, layout.n))
     # position error
     F[POS, POS] = -skew(omega_en_n) - v_x @ Dtheta
-    F[POS, VEL] = np.eye(3)
+    F[POS, VEL] = I3
     # velocity error
     F[VEL, POS] = v_x @ (2.0 * Die + Den_r) + dg_dr
     F[VEL, VEL] = v_x @ Den_v - skew(2.0 * omega_ie_n + omega_en_n)
@@ -87,8 +87,8 @@ def system_matrix(lat_rad: float, height_m: float, v_n: np.ndarray, C_nb: np.nda
     F[ATT, ATT] = -skew(omega_ie_n + omega_en_n)
     F[ATT, GYRO_BIAS] = -C_nb
     # residual biases, first-order Gauss-Markov
-    F[GYRO_BIAS, GYRO_BIAS] = -np.eye(3) / gyro_markov_time_s
-    F[ACCEL_BIAS, ACCEL_BIAS] = -np.eye(3) / accel_markov_time_s
+    F[GYRO_BIAS, GYRO_BIAS] = -I3 / gyro_markov_time_s
+    F[ACCEL_BIAS, ACCEL_BIAS] = -I3 / accel_markov_time_s
     # scale factors (§4): d f = diag(f_b) x_sa enters like x_ba, d omega = diag(omega_ib_b) x_sg
     # like x_bg; Gauss-Markov with the shared scale_time_s
     if layout.has("gyro_scale"):
@@ -96,15 +96,15 @@ def system_matrix(lat_rad: float, height_m: float, v_n: np.ndarray, C_nb: np.nda
         T_scale = _required(scale_time_s, "scale_time_s", "the scale blocks")
         F[VEL, layout["accel_scale"]] = C_nb @ np.diag(f_b)
         F[ATT, layout["gyro_scale"]] = -C_nb @ np.diag(omega_ib_b)
-        F[layout["gyro_scale"], layout["gyro_scale"]] = -np.eye(3) / T_scale
-        F[layout["accel_scale"], layout["accel_scale"]] = -np.eye(3) / T_scale
+        F[layout["gyro_scale"], layout["gyro_scale"]] = -I3 / T_scale
+        F[layout["accel_scale"], layout["accel_scale"]] = -I3 / T_scale
     # magnetometer blocks (§4): Gauss-Markov, coupled to nothing else in F
     if layout.has("mag_bias"):
         T_mag_bias = _required(mag_bias_time_s, "mag_bias_time_s", "the mag_bias block")
-        F[layout["mag_bias"], layout["mag_bias"]] = -np.eye(3) / T_mag_bias
+        F[layout["mag_bias"], layout["mag_bias"]] = -I3 / T_mag_bias
     if layout.has("field_error"):
         T_field = _required(field_error_time_s, "field_error_time_s", "the field_error block")
-        F[layout["field_error"], layout["field_error"]] = -np.eye(3) / T_field
+        F[layout["field_error"], layout["field_error"]] = -I3 / T_field
     return F
 
 
@@ -130,10 +130,10 @@ def noise_input_matrix(C_nb: np.ndarray, layout: Layout = LAYOUT_15) -> np.ndarr
     G = np.zeros((layout.n, layout.n_noises))
     G[VEL, W_ACCEL:W_ACCEL + 3] = C_nb
     G[ATT, W_GYRO:W_GYRO + 3] = -C_nb
-    G[GYRO_BIAS, W_GYRO_BIAS:W_GYRO_BIAS + 3] = np.eye(3)
-    G[ACCEL_BIAS, W_ACCEL_BIAS:W_ACCEL_BIAS + 3] = np.eye(3)
+    G[GYRO_BIAS, W_GYRO_BIAS:W_GYRO_BIAS + 3] = I3
+    G[ACCEL_BIAS, W_ACCEL_BIAS:W_ACCEL_BIAS + 3] = I3
     for name in layout.extra_blocks:
-        G[layout[name], layout.noise_slice(name)] = np.eye(3)
+        G[layout[name], layout.noise_slice(name)] = I3
     return G
 
 

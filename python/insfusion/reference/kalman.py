@@ -77,8 +77,8 @@ def sequential_update(P: np.ndarray, z: np.ndarray, H: np.ndarray, R: np.ndarray
         if any_zeroed:
             K[no_gain] = 0.0
         x = x + K * (z_i - h_i @ x)
-        B = P - np.outer(K, h_i @ P)
-        P = B - np.outer(B @ h_i, K) + r_i * np.outer(K, K)
+        B = P - np.multiply.outer(K, h_i @ P)
+        P = B - np.multiply.outer(B @ h_i, K) + r_i * np.multiply.outer(K, K)
         P = 0.5 * (P + P.T)
     return x, P
 

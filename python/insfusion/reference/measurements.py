@@ -27,7 +27,7 @@ from . import earth
 from .error_model import ATT, GYRO_BIAS, POS, VEL
 from .layout import LAYOUT_15, Layout
 from .mechanization import NavState
-from .rotation import cross, skew
+from .rotation import I3, cross, skew
 
 
 def gnss_position(state: NavState, lever_b: np.ndarray, lat_gnss_rad: float, lon_gnss_rad: float,
@@ -40,7 +40,7 @@ def gnss_position(state: NavState, lever_b: np.ndarray, lat_gnss_rad: float, lon
                   (state.lon_rad - lon_gnss_rad) * Rn * np.cos(state.lat_rad),
                   -(state.height_m - height_gnss_m)]) + lever_n
     H = np.zeros((3, layout.n))
-    H[:, POS] = np.eye(3)
+    H[:, POS] = I3
     H[:, ATT] = skew(lever_n)  # (I - [phi x]) C_nb l_b = C_nb l_b + [(C_nb l_b) x] phi
     R = np.diag(np.asarray(std_ned_m, dtype=float) ** 2)
     return z, H, R
@@ -56,7 +56,7 @@ def gnss_velocity(state: NavState, lever_b: np.ndarray, omega_ib_b: np.ndarray,
     lever_rate_n = C_nb @ cross(omega_nb_b, lever_b)
     z = state.v_n + lever_rate_n - v_gnss_n
     H = np.zeros((3, layout.n))
-    H[:, VEL] = np.eye(3)
+    H[:, VEL] = I3
     H[:, ATT] = skew(lever_rate_n) - C_nb @ skew(lever_b) @ C_nb.T @ skew(omega_in_n)
     H[:, GYRO_BIAS] = -C_nb @ skew(lever_b)
     if layout.has("gyro_scale"):
@@ -80,10 +80,10 @@ def magnetometer_vector(state: NavState, m_used_b_T: np.ndarray, m_n_hat_T: np.n
     H = np.zeros((3, layout.n))
     H[:, ATT] = -C_J.T @ skew(m_n_hat_T)
     if layout.has("mag_bias"):
-        H[:, layout["mag_bias"]] = -np.eye(3)
+        H[:, layout["mag_bias"]] = -I3
     if layout.has("field_error"):
         H[:, layout["field_error"]] = -C_J.T
-    R = sigma_T**2 * np.eye(3)
+    R = sigma_T**2 * I3
     return z, H, R
 
 
@@ -140,7 +140,7 @@ def _norm_curvature(v: np.ndarray) -> np.ndarray:
     |v + x| = |v| + u . x + x^T A x / 2 + O(|x|^3 / |v|^2)."""
     norm = np.linalg.norm(v)
     u = v / norm
-    return (np.eye(3) - np.outer(u, u)) / norm
+    return (I3 - np.outer(u, u)) / norm
 
 
 def _second_order_terms(A: np.ndarray, P_block: np.ndarray) -> tuple[float, float]:

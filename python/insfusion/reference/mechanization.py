@@ -8,24 +8,26 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from . import earth
-from .rotation import (cross, dcm_from_quat, quat_from_rotvec, quat_multiply, quat_normalize,
+from .rotation import (I3, cross, dcm_from_quat, quat_from_rotvec, quat_multiply, quat_normalize,
                        skew)
 
 
-@dataclass
+@dataclass(frozen=True)
 class NavState:
-    """The INS solution: geodetic position, NED velocity and attitude q_nb."""
+    """The INS solution: geodetic position, NED velocity and attitude q_nb. Frozen: a step or a
+    correction makes a new state, so C_nb is computed once per state (7 uses per IMU step)."""
     lat_rad: float
     lon_rad: float
     height_m: float
     v_n: np.ndarray    # (3,) m/s, NED
     q_nb: np.ndarray   # (4,) scalar first, body FRD -> NED
 
-    @property
+    @cached_property
     def C_nb(self) -> np.ndarray:
         return dcm_from_quat(self.q_nb)
 
@@ -45,7 +47,7 @@ def strapdown_step(state: NavState, dtheta_b: np.ndarray, dvel_b: np.ndarray,
     dv_rot_scul_b = (dvel_b + 0.5 * cross(dtheta_b, dvel_b)
                      + (cross(dtheta_prev_b, dvel_b) + cross(dvel_prev_b, dtheta_b)) / 12.0)
     zeta_n = (omega_ie_n + omega_en_n) * dt_s
-    dv_f_n = (np.eye(3) - 0.5 * skew(zeta_n)) @ state.C_nb @ dv_rot_scul_b
+    dv_f_n = (I3 - 0.5 * skew(zeta_n)) @ state.C_nb @ dv_rot_scul_b
     dv_g_n = (g_n - cross(2.0 * omega_ie_n + omega_en_n, v0_n)) * dt_s
     v1_n = v0_n + dv_f_n + dv_g_n
 

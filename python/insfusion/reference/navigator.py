@@ -610,7 +610,7 @@ class Navigator:
         # The increment variance is added to Q = G Qc G^T dt before the discretization (§8): as
         # a white input of density var / dt over the step, Qd = (Phi Q Phi^T + Q) / 2 being
         # linear in Q
-        Qc_increment = np.diag(np.r_[np.full(3, var_att), np.full(3, var_vel)]) / dt_s
+        Qc_increment = np.diag([var_att] * 3 + [var_vel] * 3) / dt_s
         Qd = (error_model.discrete_noise(Phi, G, self._Qc, dt_s)
               + error_model.discrete_noise(Phi, self._increment_input, Qc_increment, dt_s))
         self._P = error_model.propagate_covariance(self._P, Phi, Qd)
@@ -686,7 +686,8 @@ class Navigator:
 
     def _check_health(self, whole_P: bool) -> None:
         s = self._state
-        check_finite(self._t_s, np.r_[s.lat_rad, s.lon_rad, s.height_m, s.v_n, s.q_nb], self._P, whole_P)
+        check_finite(self._t_s, np.concatenate(([s.lat_rad, s.lon_rad, s.height_m], s.v_n, s.q_nb)), self._P,
+                     whole_P)
 
     def _apply_mag(self, t_s: float, sample: _MagSample) -> None:
         """§5a for one sample: step 0 (learning the hard iron: the sphere fit); else the checks,

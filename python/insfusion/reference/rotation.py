@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 
 SMALL_ROTVEC_RAD = 1e-8  # §2: below this angle quat_from_rotvec uses [1, r/2], normalized
+I3 = np.eye(3)           # the 3x3 identity, shared (read-only): np.eye costs a call per use
+I3.setflags(write=False)
 
 
 def skew(a: np.ndarray) -> np.ndarray:
