@@ -686,8 +686,8 @@ class Navigator:
 
     def _check_health(self, whole_P: bool) -> None:
         s = self._state
-        check_finite(self._t_s, np.concatenate(([s.lat_rad, s.lon_rad, s.height_m], s.v_n, s.q_nb)), self._P,
-                     whole_P)
+        nav = np.concatenate(([s.lat_rad, s.lon_rad, s.height_m], s.v_n, s.q_nb))
+        check_finite(self._t_s, nav, self._P, whole_P)
 
     def _apply_mag(self, t_s: float, sample: _MagSample) -> None:
         """§5a for one sample: step 0 (learning the hard iron: the sphere fit); else the checks,

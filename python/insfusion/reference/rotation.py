@@ -108,7 +108,7 @@ def dcm_from_euler(roll_rad: float, pitch_rad: float, yaw_rad: float) -> np.ndar
 def euler_from_dcm(C_nb: np.ndarray) -> np.ndarray:
     """[roll, pitch, yaw] (rad) of C_nb; yaw in (-pi, pi] (§2, 1-based C32 = C_nb[2, 1] etc.)."""
     roll = np.arctan2(C_nb[2, 1], C_nb[2, 2])
-    pitch = -np.arcsin(np.clip(C_nb[2, 0], -1.0, 1.0))
+    pitch = -np.arcsin(min(max(C_nb[2, 0], -1.0), 1.0))   # (np.clip: 8 us a call on a scalar)
     yaw = np.arctan2(C_nb[1, 0], C_nb[0, 0])
     if yaw == -np.pi:
         yaw = np.pi
