@@ -47,7 +47,8 @@ from .covariance_health import check_finite, repair_covariance
 from .layout import Layout, layout_of
 from .mag_anchor import MagAnchor
 from .mechanization import NavState, strapdown_step
-from .rotation import dcm_from_quat, euler_from_dcm, quat_from_rotvec, quat_multiply, quat_normalize
+from .rotation import (I3, dcm_from_quat, euler_from_dcm, quat_from_rotvec, quat_multiply,
+                       quat_normalize)
 
 PENDING_CAPACITY = 64  # §8
 
@@ -65,8 +66,8 @@ GNSS_RESET_BLOCKS = {KIND_GNSS_POSITION: POS, KIND_GNSS_VELOCITY: VEL}
 def _increment_input(layout: Layout) -> np.ndarray:
     """Input of the increment variance (§8) to the error state: [attitude (3), velocity (3)]."""
     B = np.zeros((layout.n, 6))
-    B[ATT, 0:3] = np.eye(3)
-    B[VEL, 3:6] = np.eye(3)
+    B[ATT, 0:3] = I3
+    B[VEL, 3:6] = I3
     return B
 
 
