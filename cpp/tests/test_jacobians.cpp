@@ -428,4 +428,5 @@ TEST_CASE_TEMPLATE("Phi and Phi P Phi^T + Qd through F's structure equal the den
   typename L::Mat P = P0;
   kalman_predict_trapezoidal<L::kSize, kBaseStates, L::kDynamicsTrail>(P, phi, Q);
   CHECK((P - expected).cwiseAbs().maxCoeff() <= 1e-13 * expected.cwiseAbs().maxCoeff());
+  CHECK((P - P.transpose()).cwiseAbs().maxCoeff() == 0.0);   // only the lower triangle is formed, then mirrored
 }

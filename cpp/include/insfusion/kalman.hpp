@@ -1,5 +1,5 @@
 // Kalman predict and Joseph-form update for an n-state filter (docs/algorithm.md §4, §6):
-//   predict   P = Phi P Phi^T + Qd (dense, or through the phi-model's structure: error_model_times)
+//   predict   P = Phi P Phi^T + Qd (dense, or through the phi-model's structure: kalman_predict_trapezoidal)
 //   update    S = H P H^T + R, nis = z^T S^-1 z, then sequential scalar rows (R diagonal):
 //             K = P h^T / (h P h^T + r)  (optionally times a 0/1 mask: some rows held at zero),
 //             x += K (z_i - h x),  P = (I - K h) P (I - K h)^T + K r K^T  (exact for any K),
@@ -44,75 +44,105 @@ void kalman_predict(Eigen::Matrix<double, N, N>& P, const Eigen::Matrix<double, 
   symmetrize(P);
 }
 
-/// F X for the phi-model F of any layout: its navigation rows (0-8) are dense, every row below
-/// (biases, scale factors, magnetometer blocks: Gauss-Markov) is diagonal. Phi = I + F dt
-/// (+ (F dt)^2 / 2) has the same structure, so Phi X is error_model_times(Phi, X) too.
-/// Lead, Trail: the navigation rows are zero outside their first Lead and last Trail columns
-/// (a layout's F: the 15 base states, and the scale blocks at the end; the magnetometer blocks
-/// do not enter the dynamics); the defaults assume nothing.
-/// The navigation rows are formed column by column from F's nonzero columns, padded to 10 rows
-/// (five SSE2 pairs): for these shapes Eigen's general product spends more on packing its
-/// operands than on the products (a prediction took a tenth longer with it, micro-benchmarked).
-template <int N, int Lead = N, int Trail = 0>
-Eigen::Matrix<double, N, N> error_model_times(const Eigen::Matrix<double, N, N>& F,
-                                              const Eigen::Matrix<double, N, N>& X) {
-  constexpr int kNav = 9, kPadded = 10;
-  Eigen::Matrix<double, kPadded, Lead + Trail> F_nav;  // the navigation rows' nonzero columns
-  F_nav.template topLeftCorner<kNav, Lead>() = F.template topLeftCorner<kNav, Lead>();
-  if constexpr (Trail > 0) F_nav.template topRightCorner<kNav, Trail>() = F.template topRightCorner<kNav, Trail>();
-  F_nav.row(kNav).setZero();
-  Eigen::Matrix<double, N, N> FX;
-  for (int c = 0; c < N; ++c) {
-    Eigen::Matrix<double, kPadded, 1> col = F_nav.col(0) * X(0, c);
-    for (int k = 1; k < Lead; ++k) col.noalias() += F_nav.col(k) * X(k, c);
-    for (int k = 0; k < Trail; ++k) col.noalias() += F_nav.col(Lead + k) * X(N - Trail + k, c);
-    FX.col(c).template head<kNav>() = col.template head<kNav>();
+/// The phi-model's structure (F, and Phi = I + F dt (+ (F dt)^2 / 2), of any layout): its
+/// navigation rows (0-8) are dense, every row below (biases, scale factors, magnetometer blocks:
+/// Gauss-Markov) is diagonal. Lead, Trail: the navigation rows are zero outside their first Lead
+/// and last Trail columns (a layout's F: the 15 base states, and the scale blocks at the end; the
+/// magnetometer blocks do not enter the dynamics); the defaults assume nothing.
+/// The products below take the navigation rows column by column from M's nonzero columns, padded
+/// to 10 rows (five SSE2 pairs): for these shapes Eigen's general product spends more on packing
+/// its operands than on the products (a prediction took a tenth longer with it, micro-benchmarked).
+constexpr int kNav = 9;  // the phi-model's navigation rows: position, velocity, attitude errors
+
+template <int N, int Lead, int Trail>
+struct NavigationRows {
+  static constexpr int kPadded = 10;
+  Eigen::Matrix<double, kPadded, Lead + Trail> cols;  // M's navigation rows, nonzero columns only
+
+  explicit NavigationRows(const Eigen::Matrix<double, N, N>& M) {
+    cols.template topLeftCorner<kNav, Lead>() = M.template topLeftCorner<kNav, Lead>();
+    if constexpr (Trail > 0) cols.template topRightCorner<kNav, Trail>() = M.template topRightCorner<kNav, Trail>();
+    cols.row(kNav).setZero();
   }
-  FX.template bottomRows<N - kNav>() = F.diagonal().template tail<N - kNav>().asDiagonal() * X.template bottomRows<N - kNav>();
-  return FX;
-}
 
-/// First-order prediction with the trapezoidal Qd folded in, using the sparsity of F:
-///   Phi = I + F dt,  Phi (P + Q/2) Phi^T + Q/2 = A + Q/2 + D + D^T,
-///   A = P + Q/2,  D = dt F A + (dt^2 / 2) F A F^T  (F A F^T = F (F A)^T),
-/// the same as kalman_predict(P, Phi, Qd) up to rounding; D + D^T is symmetric by construction,
-/// Q only to rounding, so the lower triangle is mirrored. Lead, Trail: as in error_model_times.
+  /// The navigation rows of column c of M X.
+  Eigen::Matrix<double, kNav, 1> times_column(const Eigen::Matrix<double, N, N>& X, int c) const {
+    Eigen::Matrix<double, kPadded, 1> col = cols.col(0) * X(0, c);
+    for (int k = 1; k < Lead; ++k) col.noalias() += cols.col(k) * X(k, c);
+    for (int k = 0; k < Trail; ++k) col.noalias() += cols.col(Lead + k) * X(N - Trail + k, c);
+    return col.template head<kNav>();
+  }
+};
+
+/// M X for an M with the phi-model's structure (Phi X is error_model_times(Phi, X) too).
 template <int N, int Lead = N, int Trail = 0>
-void kalman_predict_first_order(Eigen::Matrix<double, N, N>& P, const Eigen::Matrix<double, N, N>& F, double dt,
-                                const Eigen::Matrix<double, N, N>& Q) {
-  P.noalias() += 0.5 * Q;
-  const Eigen::Matrix<double, N, N> FA = error_model_times<N, Lead, Trail>(F, P);
-  Eigen::Matrix<double, N, N> D = dt * FA;
-  D.noalias() += (0.5 * dt * dt) * error_model_times<N, Lead, Trail>(F, FA.transpose());
-  P.noalias() += 0.5 * Q;
-  P += D + D.transpose();
-  P.template triangularView<Eigen::StrictlyUpper>() = P.transpose();
+Eigen::Matrix<double, N, N> error_model_times(const Eigen::Matrix<double, N, N>& M,
+                                              const Eigen::Matrix<double, N, N>& X) {
+  const NavigationRows<N, Lead, Trail> nav(M);
+  Eigen::Matrix<double, N, N> MX;
+  for (int c = 0; c < N; ++c) MX.col(c).template head<kNav>() = nav.times_column(X, c);
+  MX.template bottomRows<N - kNav>() = M.diagonal().template tail<N - kNav>().asDiagonal() * X.template bottomRows<N - kNav>();
+  return MX;
 }
 
-/// Phi = I + F dt + (F dt)^2 / 2 for the phi-model F of any layout, the square through
-/// error_model_times (Lead, Trail: as there); the same as transition_matrix(F, dt, true) up to rounding.
+/// X M^T for a symmetric X and an M with the phi-model's structure: column i is
+/// sum_k M(i,k) X.col(k) over navigation row i's nonzero columns, M(i,i) X.col(i) below them.
+/// As X = X^T this is (M X)^T, formed from whole columns of X with no transpose.
+template <int N, int Lead = N, int Trail = 0>
+Eigen::Matrix<double, N, N> symmetric_times_transpose(const Eigen::Matrix<double, N, N>& X,
+                                                      const Eigen::Matrix<double, N, N>& M) {
+  Eigen::Matrix<double, N, N> XMt;
+  for (int i = 0; i < kNav; ++i) {
+    Eigen::Matrix<double, N, 1> col = M(i, 0) * X.col(0);
+    for (int k = 1; k < Lead; ++k) col.noalias() += M(i, k) * X.col(k);
+    for (int k = N - Trail; k < N; ++k) col.noalias() += M(i, k) * X.col(k);
+    XMt.col(i) = col;
+  }
+  for (int i = kNav; i < N; ++i) XMt.col(i) = M(i, i) * X.col(i);
+  return XMt;
+}
+
+/// Phi = I + F dt + (F dt)^2 / 2 for the phi-model F of any layout (Lead, Trail: as above). The
+/// square's navigation rows are nonzero in F's nonzero columns only, its rows below on the
+/// diagonal only; the same as transition_matrix(F, dt, true) up to rounding.
 template <int N, int Lead = N, int Trail = 0>
 Eigen::Matrix<double, N, N> second_order_transition(const Eigen::Matrix<double, N, N>& F, double dt) {
   const Eigen::Matrix<double, N, N> Fdt = F * dt;
-  Eigen::Matrix<double, N, N> Phi = error_model_times<N, Lead, Trail>(Fdt, Fdt);
-  Phi *= 0.5;
-  Phi += Fdt;
+  const NavigationRows<N, Lead, Trail> nav(Fdt);
+  Eigen::Matrix<double, N, N> Phi = Fdt;
+  for (int c = 0; c < Lead; ++c) Phi.col(c).template head<kNav>() += 0.5 * nav.times_column(Fdt, c);
+  for (int c = N - Trail; c < N; ++c) Phi.col(c).template head<kNav>() += 0.5 * nav.times_column(Fdt, c);
+  Phi.diagonal().template tail<N - kNav>() += 0.5 * Fdt.diagonal().template tail<N - kNav>().cwiseAbs2();
   Phi.diagonal().array() += 1.0;
   return Phi;
 }
 
-/// The prediction with the trapezoidal Qd = (Phi Q Phi^T + Q)/2 folded in, for a Phi with F's
-/// structure (I + F dt, second_order_transition): Phi P Phi^T + Qd = Phi A Phi^T + Q/2 with
-/// A = P + Q/2, one triple product instead of two, both products through error_model_times
-/// (Lead, Trail: as there) as Phi A Phi^T = (Phi (Phi A)^T)^T, A symmetric.
+/// The prediction with the trapezoidal Qd = (Phi Q Phi^T + Q)/2 folded in, for a Phi with the
+/// phi-model's structure (I + F dt, second_order_transition; Lead, Trail: as above):
+/// Phi P Phi^T + Qd = Phi A Phi^T + Q/2 with A = P + Q/2, one triple product instead of two:
+/// B = A Phi^T (symmetric_times_transpose), then of Phi B only its lower triangle, which is the
+/// navigation rows of the first nine columns and Phi's diagonal times B's rows below them; the
+/// lower triangle is mirrored.
 template <int N, int Lead = N, int Trail = 0>
 void kalman_predict_trapezoidal(Eigen::Matrix<double, N, N>& P, const Eigen::Matrix<double, N, N>& Phi,
                                 const Eigen::Matrix<double, N, N>& Q) {
   P.noalias() += 0.5 * Q;
-  const Eigen::Matrix<double, N, N> PhiA_t = error_model_times<N, Lead, Trail>(Phi, P).transpose();
-  P = error_model_times<N, Lead, Trail>(Phi, PhiA_t);
+  const Eigen::Matrix<double, N, N> B = symmetric_times_transpose<N, Lead, Trail>(P, Phi);
+  const NavigationRows<N, Lead, Trail> nav(Phi);
+  for (int c = 0; c < kNav; ++c) P.col(c).template head<kNav>() = nav.times_column(B, c);
+  P.template bottomRows<N - kNav>() = Phi.diagonal().template tail<N - kNav>().asDiagonal() * B.template bottomRows<N - kNav>();
   P.noalias() += 0.5 * Q;
-  symmetrize(P);
+  P.template triangularView<Eigen::StrictlyUpper>() = P.transpose();
+}
+
+/// The first-order prediction, Phi = I + F dt, through kalman_predict_trapezoidal (Lead, Trail:
+/// as above).
+template <int N, int Lead = N, int Trail = 0>
+void kalman_predict_first_order(Eigen::Matrix<double, N, N>& P, const Eigen::Matrix<double, N, N>& F, double dt,
+                                const Eigen::Matrix<double, N, N>& Q) {
+  Eigen::Matrix<double, N, N> Phi = F * dt;
+  Phi.diagonal().array() += 1.0;
+  kalman_predict_trapezoidal<N, Lead, Trail>(P, Phi, Q);
 }
 
 /// The columns where a block's H is not zero, in increasing order (a magnetometer block touches
@@ -138,7 +168,8 @@ InnovationStats<M> innovation_stats(const Eigen::Matrix<double, N, N>& P, const 
   using MatM = Eigen::Matrix<double, M, M>;
   const ColumnSupport<N> sup = nonzero_columns(m.H);
   Eigen::Matrix<double, N, M> PHt = Eigen::Matrix<double, N, M>::Zero();
-  for (int k = 0; k < sup.n; ++k) PHt.noalias() += P.col(sup.cols[k]) * m.H.col(sup.cols[k]).transpose();
+  for (int r = 0; r < M; ++r)
+    for (int k = 0; k < sup.n; ++k) PHt.col(r).noalias() += m.H(r, sup.cols[k]) * P.col(sup.cols[k]);
   MatM S = MatM::Zero();
   for (int k = 0; k < sup.n; ++k) S.noalias() += m.H.col(sup.cols[k]) * PHt.row(sup.cols[k]);
   S.diagonal() += m.r;
@@ -150,10 +181,12 @@ InnovationStats<M> innovation_stats(const Eigen::Matrix<double, N, N>& P, const 
 
 /// Sequential scalar Joseph updates of x and P by the rows of the block; gain_mask (0 or 1 per
 /// state, nullptr: all 1) holds the gain of some states at zero (§5, §5a). Each row is one
-/// symmetric rank-2 update of P's lower triangle (the header's expansion of the Joseph form, exact
-/// for any K, masked or not); the upper triangle is mirrored once after the last row. a = P h^T
-/// is summed over h's nonzero entries from the lower triangle: column j below the diagonal, row
-/// j left of it.
+/// symmetric rank-2 update P += K v^T + v K^T (the header's expansion of the Joseph form, exact
+/// for any K, masked or not), made column by column on the whole of P with fixed-size
+/// columns: each entry gets the same two products as its mirror image, so P stays symmetric,
+/// and the upper triangle is mirrored from the lower once after the last row all the same
+/// (a build with fused multiply-adds may round the two images differently). a = P h^T is
+/// summed over h's nonzero columns.
 template <int M, int N>
 void kalman_update(Eigen::Matrix<double, N, 1>& x, Eigen::Matrix<double, N, N>& P, const MeasurementBlock<M, N>& m,
                    const Eigen::Matrix<double, N, 1>* gain_mask = nullptr) {
@@ -166,8 +199,7 @@ void kalman_update(Eigen::Matrix<double, N, 1>& x, Eigen::Matrix<double, N, N>& 
       const int j = sup.cols[k];
       const double h_j = m.H(i, j);
       if (h_j == 0.0) continue;
-      a.tail(N - j).noalias() += h_j * P.col(j).tail(N - j);
-      a.head(j).noalias() += h_j * P.row(j).head(j).transpose();
+      a.noalias() += h_j * P.col(j);
       hx += h_j * x(j);
     }
     double s = m.r(i);
@@ -175,7 +207,8 @@ void kalman_update(Eigen::Matrix<double, N, 1>& x, Eigen::Matrix<double, N, N>& 
     Vec K = a / s;
     if (gain_mask) K.array() *= gain_mask->array();
     x += K * (m.z(i) - hx);
-    P.template selfadjointView<Eigen::Lower>().rankUpdate(K, (0.5 * s) * K - a);
+    const Vec v = (0.5 * s) * K - a;
+    for (int c = 0; c < N; ++c) P.col(c) += K(c) * v + v(c) * K;
   }
   P.template triangularView<Eigen::StrictlyUpper>() = P.transpose();
 }
