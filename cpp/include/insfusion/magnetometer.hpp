@@ -122,13 +122,13 @@ inline bool bin_hard_iron_sample(MagFusionState& s, const Vec3& m_b, double fiel
 template <class L>
 bool magnitude_check_passes(const typename L::Mat& P, const Vec3& m_used_b, const Vec3& m_n_hat, double fraction) {
   const double d = m_used_b.norm() - m_n_hat.norm();
-  double var = 0.0;
-  if constexpr (L::kHasMagBias || L::kHasFieldError) {
-    typename L::Vec a = L::Vec::Zero();
-    if constexpr (L::kHasMagBias) a.template segment<3>(at<L::kMagBias>()) = m_used_b.normalized();
-    if constexpr (L::kHasFieldError) a.template segment<3>(at<L::kFieldError>()) = m_n_hat.normalized();
-    var = a.dot(P * a);
-  }
+  const Vec3 u = m_used_b.normalized(), w = m_n_hat.normalized();
+  double var = 0.0;  // a^T P a, a = u on the hard-iron block and w on the field-error block, block by block
+  if constexpr (L::kHasMagBias) var += u.dot(P.template block<3, 3>(at<L::kMagBias>(), at<L::kMagBias>()) * u);
+  if constexpr (L::kHasFieldError)
+    var += w.dot(P.template block<3, 3>(at<L::kFieldError>(), at<L::kFieldError>()) * w);
+  if constexpr (L::kHasMagBias && L::kHasFieldError)
+    var += 2.0 * u.dot(P.template block<3, 3>(at<L::kMagBias>(), at<L::kFieldError>()) * w);
   return std::abs(d) <= fraction * m_n_hat.norm() + 3.0 * std::sqrt(std::max(var, 0.0));
 }
 

@@ -572,7 +572,8 @@ void Navigator<L>::apply_magnitude(const MagSample& s, UpdateStatus checks) {
 template <class L>
 void Navigator<L>::check_health(bool repair) {
   const bool finite = std::isfinite(nav_.lat_rad) && std::isfinite(nav_.lon_rad) && std::isfinite(nav_.height_m) &&
-                      nav_.vel_n.allFinite() && nav_.q_nb.coeffs().allFinite() && P_.diagonal().allFinite();
+                      nav_.vel_n.allFinite() && nav_.q_nb.coeffs().allFinite() &&
+                      std::isfinite(P_.diagonal().sum());  // a NaN or infinite variance makes the sum so
   if (!finite || (repair && !P_.allFinite()))
     throw std::runtime_error("numerical failure at t = " + std::to_string(t_s_) +
                              " s: the navigation state or its covariance is no longer finite (§8b)");
