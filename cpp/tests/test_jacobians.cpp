@@ -410,7 +410,8 @@ TEST_CASE_TEMPLATE("F X over the navigation rows' nonzero columns equals the den
   CHECK((fast - dense).cwiseAbs().maxCoeff() <= 1e-14 * dense.cwiseAbs().maxCoeff());
 }
 
-TEST_CASE_TEMPLATE("Phi and Phi P Phi^T + Qd through F's structure equal the dense products", L, LAYOUTS) {
+TEST_CASE_TEMPLATE("Phi and Phi P Phi^T + Qd through F's structure equal the dense products, first and second order", L,
+                   LAYOUTS) {
   const Truth t;
   typename L::Mat F;
   typename L::NoiseInput G;
@@ -428,5 +429,13 @@ TEST_CASE_TEMPLATE("Phi and Phi P Phi^T + Qd through F's structure equal the den
   typename L::Mat P = P0;
   kalman_predict_trapezoidal<L::kSize, kBaseStates, L::kDynamicsTrail>(P, phi, Q);
   CHECK((P - expected).cwiseAbs().maxCoeff() <= 1e-13 * expected.cwiseAbs().maxCoeff());
-  CHECK((P - P.transpose()).cwiseAbs().maxCoeff() == 0.0);   // only the lower triangle is formed, then mirrored
+  CHECK((P - P.transpose()).cwiseAbs().maxCoeff() == 0.0);   // the lower triangle is mirrored over the block left out
+  // The first-order prediction (Phi = I + F T) through the same structured products.
+  const typename L::Mat dense_phi1 = transition_matrix(F, T, false);
+  typename L::Mat expected1 = P0;
+  kalman_predict(expected1, dense_phi1, typename L::Mat(0.5 * (dense_phi1 * Q * dense_phi1.transpose() + Q)));
+  typename L::Mat P1 = P0;
+  kalman_predict_first_order<L::kSize, kBaseStates, L::kDynamicsTrail>(P1, F, T, Q);
+  CHECK((P1 - expected1).cwiseAbs().maxCoeff() <= 1e-13 * expected1.cwiseAbs().maxCoeff());
+  CHECK((P1 - expected).cwiseAbs().maxCoeff() > 1e-9 * expected.cwiseAbs().maxCoeff());   // the two orders differ here
 }

@@ -117,3 +117,17 @@ def test_samples_may_be_any_sequence_of_three_numbers_and_nothing_else(case):
     with pytest.raises(ValueError, match="field_b_T: expected 3 numbers, got 4"):
         nav.push_mag(ds.imu.t_s[49], [1e-5] * 4, model_n_T=[1e-5] * 3)
     assert nav.dropped == {}
+
+
+def test_a_state_that_overflows_stops_the_navigator_naming_the_time(case):
+    """§8b's last guard: finite samples whose effect overflows (a specific force of 1e300 m/s^2,
+    every number finite as given) leave a non-finite state or covariance, and the core stops with
+    an error that names the time instead of handing it on."""
+    config, ds, _ = case
+    nav = insfusion.Navigator(config, **_start(ds))
+    t = ds.imu.t_s
+    for k in range(1, 11):   # ordinary samples first
+        nav.push_imu(t[k], ds.imu.gyro_rad_s[k], ds.imu.accel_m_s2[k])
+    with pytest.raises(RuntimeError, match=r"numerical failure at t = \d+\.\d+ s: .*no longer finite"):
+        for k in range(11, 200):
+            nav.push_imu(t[k], ds.imu.gyro_rad_s[k], np.array([1e300, 0.0, 0.0]))

@@ -44,25 +44,50 @@ void kalman_predict(Eigen::Matrix<double, N, N>& P, const Eigen::Matrix<double, 
   symmetrize(P);
 }
 
+/// P's upper triangle from its lower.
+template <int N>
+void mirror_lower(Eigen::Matrix<double, N, N>& P) {
+  P.template triangularView<Eigen::StrictlyUpper>() = P.transpose();
+}
+
 /// The phi-model's structure (F, and Phi = I + F dt (+ (F dt)^2 / 2), of any layout): its
 /// navigation rows (0-8) are dense, every row below (biases, scale factors, magnetometer blocks:
 /// Gauss-Markov) is diagonal. Lead, Trail: the navigation rows are zero outside their first Lead
 /// and last Trail columns (a layout's F: the 15 base states, and the scale blocks at the end; the
 /// magnetometer blocks do not enter the dynamics); the defaults assume nothing.
-/// The products below take the navigation rows column by column from M's nonzero columns, padded
-/// to 10 rows (five SSE2 pairs): for these shapes Eigen's general product spends more on packing
-/// its operands than on the products (a prediction took a tenth longer with it, micro-benchmarked).
 constexpr int kNav = 9;  // the phi-model's navigation rows: position, velocity, attitude errors
 
+/// Whether Lead, Trail can describe the phi-model's structure for n = N: the navigation rows' own
+/// columns among the first Lead, the two ranges of columns not overlapping.
+template <int N, int Lead, int Trail>
+constexpr bool is_phi_structure() {
+  return Lead >= kNav && Trail >= 0 && Lead + Trail <= N;
+}
+
+/// f(j, k) for the columns k where the navigation rows may be nonzero, [0, Lead) then
+/// [N - Trail, N), j counting them from 0. (The inner loops of times_column and times_transpose
+/// spell the same ranges out: through this, with sums started from zero, a run took 2 % more
+/// instructions, counted.)
+template <int N, int Lead, int Trail, typename Fn>
+void for_each_dynamics_column(Fn&& f) {
+  static_assert(is_phi_structure<N, Lead, Trail>(), "Lead, Trail: not the phi-model's structure");
+  for (int k = 0; k < Lead; ++k) f(k, k);
+  for (int k = N - Trail; k < N; ++k) f(k - (N - Trail) + Lead, k);
+}
+
+/// M's navigation rows over their nonzero columns, padded to 10 rows (five SSE2 pairs), and the
+/// navigation rows of M X column by column: for these shapes Eigen's general product spends more
+/// on packing its operands than on the products (a prediction took a tenth longer with it,
+/// micro-benchmarked).
 template <int N, int Lead, int Trail>
 struct NavigationRows {
   static constexpr int kPadded = 10;
-  Eigen::Matrix<double, kPadded, Lead + Trail> cols;  // M's navigation rows, nonzero columns only
+  Eigen::Matrix<double, kPadded, Lead + Trail> cols;
 
   explicit NavigationRows(const Eigen::Matrix<double, N, N>& M) {
-    cols.template topLeftCorner<kNav, Lead>() = M.template topLeftCorner<kNav, Lead>();
-    if constexpr (Trail > 0) cols.template topRightCorner<kNav, Trail>() = M.template topRightCorner<kNav, Trail>();
     cols.row(kNav).setZero();
+    for_each_dynamics_column<N, Lead, Trail>(
+        [&](int j, int k) { cols.col(j).template head<kNav>() = M.col(k).template head<kNav>(); });
   }
 
   /// The navigation rows of column c of M X.
@@ -74,7 +99,7 @@ struct NavigationRows {
   }
 };
 
-/// M X for an M with the phi-model's structure (Phi X is error_model_times(Phi, X) too).
+/// M X for an M with the phi-model's structure.
 template <int N, int Lead = N, int Trail = 0>
 Eigen::Matrix<double, N, N> error_model_times(const Eigen::Matrix<double, N, N>& M,
                                               const Eigen::Matrix<double, N, N>& X) {
@@ -85,12 +110,11 @@ Eigen::Matrix<double, N, N> error_model_times(const Eigen::Matrix<double, N, N>&
   return MX;
 }
 
-/// X M^T for a symmetric X and an M with the phi-model's structure: column i is
+/// X M^T for an M with the phi-model's structure, from whole columns of X: column i is
 /// sum_k M(i,k) X.col(k) over navigation row i's nonzero columns, M(i,i) X.col(i) below them.
-/// As X = X^T this is (M X)^T, formed from whole columns of X with no transpose.
 template <int N, int Lead = N, int Trail = 0>
-Eigen::Matrix<double, N, N> symmetric_times_transpose(const Eigen::Matrix<double, N, N>& X,
-                                                      const Eigen::Matrix<double, N, N>& M) {
+Eigen::Matrix<double, N, N> times_transpose(const Eigen::Matrix<double, N, N>& X, const Eigen::Matrix<double, N, N>& M) {
+  static_assert(is_phi_structure<N, Lead, Trail>(), "Lead, Trail: not the phi-model's structure");
   Eigen::Matrix<double, N, N> XMt;
   for (int i = 0; i < kNav; ++i) {
     Eigen::Matrix<double, N, 1> col = M(i, 0) * X.col(0);
@@ -110,29 +134,29 @@ Eigen::Matrix<double, N, N> second_order_transition(const Eigen::Matrix<double, 
   const Eigen::Matrix<double, N, N> Fdt = F * dt;
   const NavigationRows<N, Lead, Trail> nav(Fdt);
   Eigen::Matrix<double, N, N> Phi = Fdt;
-  for (int c = 0; c < Lead; ++c) Phi.col(c).template head<kNav>() += 0.5 * nav.times_column(Fdt, c);
-  for (int c = N - Trail; c < N; ++c) Phi.col(c).template head<kNav>() += 0.5 * nav.times_column(Fdt, c);
+  for_each_dynamics_column<N, Lead, Trail>(
+      [&](int, int c) { Phi.col(c).template head<kNav>() += 0.5 * nav.times_column(Fdt, c); });
   Phi.diagonal().template tail<N - kNav>() += 0.5 * Fdt.diagonal().template tail<N - kNav>().cwiseAbs2();
   Phi.diagonal().array() += 1.0;
   return Phi;
 }
 
-/// The prediction with the trapezoidal Qd = (Phi Q Phi^T + Q)/2 folded in, for a Phi with the
-/// phi-model's structure (I + F dt, second_order_transition; Lead, Trail: as above):
-/// Phi P Phi^T + Qd = Phi A Phi^T + Q/2 with A = P + Q/2, one triple product instead of two:
-/// B = A Phi^T (symmetric_times_transpose), then of Phi B only its lower triangle, which is the
-/// navigation rows of the first nine columns and Phi's diagonal times B's rows below them; the
-/// lower triangle is mirrored.
+/// The prediction with the trapezoidal Qd = (Phi Q Phi^T + Q)/2 folded in, for a symmetric P and
+/// a Phi with the phi-model's structure (I + F dt, second_order_transition; Lead, Trail: as
+/// above): Phi P Phi^T + Qd = Phi A Phi^T + Q/2 with A = P + Q/2, one triple product instead of
+/// two: B = A Phi^T (times_transpose), then Phi B but for its top-right 9 x (N - 9) block (the
+/// navigation rows of the first nine columns, and Phi's diagonal times B's rows below them). Phi A
+/// Phi^T is symmetric as A is, so its lower triangle is mirrored over the block left out.
 template <int N, int Lead = N, int Trail = 0>
 void kalman_predict_trapezoidal(Eigen::Matrix<double, N, N>& P, const Eigen::Matrix<double, N, N>& Phi,
                                 const Eigen::Matrix<double, N, N>& Q) {
   P.noalias() += 0.5 * Q;
-  const Eigen::Matrix<double, N, N> B = symmetric_times_transpose<N, Lead, Trail>(P, Phi);
+  const Eigen::Matrix<double, N, N> B = times_transpose<N, Lead, Trail>(P, Phi);
   const NavigationRows<N, Lead, Trail> nav(Phi);
   for (int c = 0; c < kNav; ++c) P.col(c).template head<kNav>() = nav.times_column(B, c);
   P.template bottomRows<N - kNav>() = Phi.diagonal().template tail<N - kNav>().asDiagonal() * B.template bottomRows<N - kNav>();
   P.noalias() += 0.5 * Q;
-  P.template triangularView<Eigen::StrictlyUpper>() = P.transpose();
+  mirror_lower(P);
 }
 
 /// The first-order prediction, Phi = I + F dt, through kalman_predict_trapezoidal (Lead, Trail:
@@ -179,14 +203,14 @@ InnovationStats<M> innovation_stats(const Eigen::Matrix<double, N, N>& P, const 
   return st;
 }
 
-/// Sequential scalar Joseph updates of x and P by the rows of the block; gain_mask (0 or 1 per
-/// state, nullptr: all 1) holds the gain of some states at zero (§5, §5a). Each row is one
-/// symmetric rank-2 update P += K v^T + v K^T (the header's expansion of the Joseph form, exact
-/// for any K, masked or not), made column by column on the whole of P with fixed-size
-/// columns: each entry gets the same two products as its mirror image, so P stays symmetric,
-/// and the upper triangle is mirrored from the lower once after the last row all the same
-/// (a build with fused multiply-adds may round the two images differently). a = P h^T is
-/// summed over h's nonzero columns.
+/// Sequential scalar Joseph updates of x and a symmetric P by the rows of the block; gain_mask (0
+/// or 1 per state, nullptr: all 1) holds the gain of some states at zero (§5, §5a). Each row is
+/// one symmetric rank-2 update P += K v^T + v K^T (the header's expansion of the Joseph form,
+/// exact for any K, masked or not), made column by column on the whole of P with fixed-size
+/// columns: each entry gets the same two products as its mirror image, so P stays exactly
+/// symmetric; the lower triangle is mirrored once after the last row all the same (a build with
+/// fused multiply-adds may round the two images differently). a = P h^T is summed over h's
+/// nonzero columns.
 template <int M, int N>
 void kalman_update(Eigen::Matrix<double, N, 1>& x, Eigen::Matrix<double, N, N>& P, const MeasurementBlock<M, N>& m,
                    const Eigen::Matrix<double, N, 1>* gain_mask = nullptr) {
@@ -210,7 +234,7 @@ void kalman_update(Eigen::Matrix<double, N, 1>& x, Eigen::Matrix<double, N, N>& 
     const Vec v = (0.5 * s) * K - a;
     for (int c = 0; c < N; ++c) P.col(c) += K(c) * v + v(c) * K;
   }
-  P.template triangularView<Eigen::StrictlyUpper>() = P.transpose();
+  mirror_lower(P);
 }
 
 }  // namespace insfusion

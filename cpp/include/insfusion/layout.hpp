@@ -26,7 +26,7 @@ struct StateLayout {
   static constexpr int kAccelScale = ScaleFactors ? kGyroScale + 3 : kAbsent;
   static constexpr int kSize = kBaseStates + 3 * (MagBias + FieldError) + 6 * ScaleFactors;
   // F's navigation rows reach the base states and these last columns (the scale blocks), no others
-  // (kalman.hpp error_model_times' Lead = kBaseStates, Trail = kDynamicsTrail).
+  // (kalman.hpp's structured products: Lead = kBaseStates, Trail = kDynamicsTrail).
   static constexpr int kDynamicsTrail = 6 * ScaleFactors;
 
   // Noise inputs (§4): white gyro and accelerometer noise, then one driving noise per

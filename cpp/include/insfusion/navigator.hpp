@@ -285,7 +285,7 @@ void Navigator<L>::reset(const InitialState& init) {
     est_.gyro_scale = init.estimates.gyro_scale;
     est_.accel_scale = init.estimates.accel_scale;
   }
-  P_ = init.P0;
+  P_ = 0.5 * (init.P0 + init.P0.transpose());  // exactly symmetric, as the prediction and the updates keep it
   prev_ = ImuIncrement{};
   omega_ib_b_.setZero();
   mag_state_ = MagFusionState{};
