@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from insfusion.dataset import Trajectory
-from insfusion.evaluation.errors import EvaluationError, NavErrors, match_times, nav_errors, radii
+from insfusion.evaluation.errors import EvaluationError, NavErrors, match_times, nav_errors, radii, wrap_pi
 from insfusion.evaluation.metrics import average_runs, metrics_from_errors
 
 
@@ -57,6 +57,35 @@ def test_times_must_match_exactly():
     assert np.array_equal(match_times(t[2:5], t), [2, 3, 4])
     with pytest.raises(EvaluationError, match="no truth epoch"):
         match_times(np.array([1.0, 2.5]), t)
+
+
+def test_wrap_pi_is_half_open_and_exact_inside():
+    pi = math.pi
+    assert np.array_equal(wrap_pi(np.array([pi, -pi, 3 * pi, -3 * pi, 0.0, -0.0])), [pi, pi, pi, pi, 0.0, 0.0])
+    inside = np.array([1e-20, -1e-17, 0.3, -3.1415])
+    assert np.array_equal(wrap_pi(inside), inside)    # no rounding through a + pi
+    a = np.random.default_rng(4).uniform(-1e4, 1e4, 10000)
+    w = wrap_pi(a)
+    assert np.all((w > -pi) & (w <= pi))
+    turns = (a - w) / (2 * pi)   # a whole number of turns taken off
+    assert np.max(np.abs(turns - np.round(turns))) < 1e-9
+
+
+def test_estimate_on_a_prefix_of_the_truth_or_a_subset_gives_the_same_errors():
+    n = 300
+    rng = np.random.default_rng(5)
+    t = np.arange(n) * 0.01
+    truth = _traj(t, 0.9 + 1e-6 * rng.standard_normal(n), 0.5 + 1e-6 * rng.standard_normal(n),
+                  100.0 + rng.standard_normal(n), rng.uniform(-180, 180, n))
+    est = _traj(t, truth.lat_rad + 1e-7, truth.lon_rad - 1e-7, truth.height_m + 0.5, np.degrees(truth.euler_rad[:, 2]) + 2.0)
+    prefix = nav_errors(_traj(*(getattr(est, f)[:200] for f in ("t_s", "lat_rad", "lon_rad", "height_m")),
+                              np.degrees(est.euler_rad[:200, 2])), truth)   # est = the truth's first 200 epochs
+    subset = nav_errors(_traj(*(getattr(est, f)[100:200] for f in ("t_s", "lat_rad", "lon_rad", "height_m")),
+                              np.degrees(est.euler_rad[100:200, 2])), truth)   # matched by searching
+    for a, b in ((prefix.pos_ned_m, subset.pos_ned_m), (prefix.euler_rad, subset.euler_rad),
+                 (prefix.phi_rad, subset.phi_rad)):
+        assert np.array_equal(a[100:200], b)
+    assert np.allclose(prefix.euler_rad[:, 2], math.radians(2.0)) and np.allclose(prefix.pos_ned_m[:, 2], -0.5)
 
 
 def test_average_over_runs():
