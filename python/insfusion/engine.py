@@ -7,6 +7,7 @@ Solution with notes on what each sensor contributed.
 """
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -98,6 +99,11 @@ def run_engine(inputs: EngineInputs, engine: str = "cpp", smooth: bool = False) 
     return out
 
 
+def _measured_noise_notes(ds: Dataset, config: Config) -> list[str]:
+    """What prepare(describe=True) notes of the IMU noise measured on the data (imu_noise.py)."""
+    return with_measured_noise(config, without_repeated_imu_samples(ds)[0])[1]
+
+
 def run(ds: Dataset, config: Config | None = None, engine: str = "cpp", smooth: bool = False,
         describe: bool = True):
     """Run the navigator on a dataset; returns the Solution (states, 1-sigma, biases, innovations),
@@ -111,9 +117,17 @@ def run(ds: Dataset, config: Config | None = None, engine: str = "cpp", smooth: 
         interval_note = [f"smoothing: the covariance propagated at every IMU step ([filter] covariance_interval_s = "
                          f"{config.filter.covariance_interval_s:g} applies to runs without the smoother)"]
         config = config.replace(filter=replace(config.filter, covariance_interval_s=0.0))
-    inputs = prepare(ds, config, engine, describe)
-    inputs.notes.extend(interval_note)
-    out = run_engine(inputs, engine, smooth)
+    with ThreadPoolExecutor(max_workers=1) as beside:
+        # The IMU noise measured only for the notes (imu_noise.py) is taken on a second thread while
+        # the engine runs (run_engine releases the GIL); the filter that takes its noise from the
+        # data (white_noise_from_data) needs it first, and prepare measures it.
+        measured = (beside.submit(_measured_noise_notes, ds, config)
+                    if describe and not config.imu.white_noise_from_data else None)
+        inputs = prepare(ds, config, engine, describe and measured is None)
+        inputs.notes.extend(interval_note)
+        out = run_engine(inputs, engine, smooth)
+        if measured is not None:
+            inputs.notes[1:1] = measured.result()   # where prepare puts them: after how the run started
     consider_unestimated_errors(out, config, inputs.gnss)
     notes = list(ds.notes) + inputs.notes + summarize_updates(out["innovations"])
     if out["covariance_repairs"]:

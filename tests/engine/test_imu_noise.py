@@ -100,3 +100,7 @@ def test_describe_false_gives_the_same_solution_without_the_noise_notes(from_dat
     np.testing.assert_array_equal(quiet.trajectory.euler_rad, described.trajectory.euler_rad)
     assert any("white noise measured" in n for n in described.notes)
     assert any("white noise measured" in n for n in quiet.notes) == from_data
+    # run() measures the notes' noise beside the engine: the same notes, in the place prepare gives them
+    from insfusion.engine import prepare
+    prepared = prepare(ds, config).notes
+    assert described.notes[len(ds.notes):len(ds.notes) + len(prepared)] == prepared
