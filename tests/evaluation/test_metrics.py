@@ -86,6 +86,10 @@ def test_estimate_on_a_prefix_of_the_truth_or_a_subset_gives_the_same_errors():
                  (prefix.phi_rad, subset.phi_rad)):
         assert np.array_equal(a[100:200], b)
     assert np.allclose(prefix.euler_rad[:, 2], math.radians(2.0)) and np.allclose(prefix.pos_ned_m[:, 2], -0.5)
+    without = nav_errors(_traj(*(getattr(est, f)[:200] for f in ("t_s", "lat_rad", "lon_rad", "height_m")),
+                               np.degrees(est.euler_rad[:200, 2])), truth, with_phi=False)
+    assert without.phi_rad is None and prefix.phi_rad is not None
+    assert np.array_equal(without.euler_rad, prefix.euler_rad) and np.array_equal(without.pos_ned_m, prefix.pos_ned_m)
 
 
 def test_average_over_runs():

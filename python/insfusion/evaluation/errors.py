@@ -119,8 +119,9 @@ def attitude_phi(euler_hat: np.ndarray, euler_true: np.ndarray) -> np.ndarray:
     return np.column_stack([vx * scale, vy * scale, vz * scale])
 
 
-def nav_errors(est: Trajectory, truth: Trajectory, what: str = "solution") -> NavErrors:
-    """Errors of `est` against `truth` at est's epochs (exact time match)."""
+def nav_errors(est: Trajectory, truth: Trajectory, what: str = "solution", with_phi: bool = True) -> NavErrors:
+    """Errors of `est` against `truth` at est's epochs (exact time match); with_phi=False leaves
+    out the attitude error vector, which only the NEES needs (a third of the time)."""
     n = np.asarray(est.t_s).size
     if n <= truth.t_s.size and np.array_equal(est.t_s, truth.t_s[:n]):
         k = slice(0, n)    # the estimate on the truth's own first n epochs (a run of a simulation): no copies
@@ -130,7 +131,7 @@ def nav_errors(est: Trajectory, truth: Trajectory, what: str = "solution") -> Na
     pos = ned_difference(est.lat_rad, est.lon_rad, est.height_m, lat, lon, h)
     vel = np.asarray(est.vel_ned_m_s) - truth.vel_ned_m_s[k]
     de = wrap_pi(np.asarray(est.euler_rad) - truth.euler_rad[k])
-    phi = attitude_phi(est.euler_rad, truth.euler_rad[k])
+    phi = attitude_phi(est.euler_rad, truth.euler_rad[k]) if with_phi else None
     return NavErrors(t_s=np.asarray(est.t_s, float), pos_ned_m=pos, vel_ned_m_s=vel, euler_rad=de, phi_rad=phi)
 
 

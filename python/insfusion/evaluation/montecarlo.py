@@ -77,7 +77,7 @@ def run_task(task: Task) -> dict:
     g = gnss_errors(ds)
     out["gnss_metrics"] = None if g is None else metrics_from_errors(g, task.skip_s, GNSS_KEYS)
     ins = ins_only_trajectory(ds, config)
-    ie = nav_errors(ins, ds.truth, "INS-only")
+    ie = nav_errors(ins, ds.truth, "INS-only", with_phi=False)   # Table 1 rows only: no NEES
     out["ins_metrics"] = metrics_from_errors(ie, task.skip_s)
     hz = np.hypot(ie.pos_ned_m[:, 0], ie.pos_ned_m[:, 1])
     out["ins_growth_m"] = {f"{s:g}": float(np.interp(ie.t_s[0] + s, ie.t_s, hz)) for s in INS_GROWTH_S
