@@ -52,11 +52,11 @@ def unlogged_motion_std(t_s: np.ndarray, rate: np.ndarray) -> tuple[np.ndarray, 
     which the rate comes back to where it was is beyond this model: the summary gives the longest."""
     steps = np.diff(t_s)
     nominal = float(np.median(steps))
-    missing = np.zeros(t_s.size)
-    missing[1:] = np.where(steps > GAP_FACTOR * nominal, steps - nominal, 0.0)
-    change = np.zeros(t_s.size)
-    change[1:] = np.linalg.norm(np.diff(rate, axis=0), axis=1)
-    return change * missing / 2.0, missing
+    k = np.flatnonzero(steps > GAP_FACTOR * nominal) + 1   # the samples after an interval with samples missing
+    missing, std = np.zeros(t_s.size), np.zeros(t_s.size)
+    missing[k] = steps[k - 1] - nominal
+    std[k] = np.linalg.norm(rate[k] - rate[k - 1], axis=1) * missing[k] / 2.0
+    return std, missing
 
 
 def clipped_std(t_s: np.ndarray, rate: np.ndarray, clipped: np.ndarray | None) -> np.ndarray:
@@ -84,10 +84,10 @@ def increment_variance(imu: ImuData, config: Config) -> IncrementVariance:
         std_att, std_vel = gap_att, gap_vel
         n_gaps, missing_s, longest_gap_s = int(np.count_nonzero(missing)), float(missing.sum()), float(missing.max())
     if flt.imu_clip_noise:
-        clip_att = clipped_std(imu.t_s, imu.gyro_rad_s, imu.gyro_clipped)
-        clip_vel = clipped_std(imu.t_s, imu.accel_m_s2, imu.accel_clipped)
-        std_att = np.hypot(std_att, clip_att)
-        std_vel = np.hypot(std_vel, clip_vel)
+        if imu.gyro_clipped is not None:
+            std_att = np.hypot(std_att, clipped_std(imu.t_s, imu.gyro_rad_s, imu.gyro_clipped))
+        if imu.accel_clipped is not None:
+            std_vel = np.hypot(std_vel, clipped_std(imu.t_s, imu.accel_m_s2, imu.accel_clipped))
         flags = [np.any(c, axis=1) for c in (imu.gyro_clipped, imu.accel_clipped) if c is not None]
         n_clipped = int(np.count_nonzero(np.logical_or.reduce(flags))) if flags else 0
     var = np.ascontiguousarray(np.column_stack([std_att ** 2, std_vel ** 2]))
