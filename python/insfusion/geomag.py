@@ -5,6 +5,7 @@ the date (each is valid for five years from its epoch; 2030.0 still belongs to W
 
     field_ned_T(lat_rad, lon_rad, height_m, when) -> (..., 3) field in NED, tesla
     decimal_year(datetime) -> float
+    decimal_years_after(datetime, seconds) -> decimal years of the times that many seconds later
 
 `when` is a datetime (naive = UTC), a date, a decimal year, or an array of decimal years that
 broadcasts with the positions. Heights are above the WGS-84 ellipsoid.
@@ -35,19 +36,39 @@ _COEFFICIENT_FILES = {2010: "wmm/WMM_2010.COF", 2015: "wmm/WMM_2015v2.COF",
 NT = 1e-9
 
 
+def _naive_utc(when: dt.datetime | dt.date) -> dt.datetime:
+    """A UTC time as a naive datetime (naive datetimes are taken as UTC; a date as its midnight)."""
+    if isinstance(when, dt.datetime):
+        return when.astimezone(dt.timezone.utc).replace(tzinfo=None) if when.tzinfo is not None else when
+    if isinstance(when, dt.date):
+        return dt.datetime(when.year, when.month, when.day)
+    raise TypeError(f"decimal_year: expected a datetime or date, got {type(when).__name__}")
+
+
+def _year_span(year: int) -> tuple[dt.datetime, float]:
+    """The start of a year and its length in seconds."""
+    start = dt.datetime(year, 1, 1)
+    return start, (dt.datetime(year + 1, 1, 1) - start).total_seconds()
+
+
 def decimal_year(when: dt.datetime | dt.date) -> float:
     """Decimal year of a UTC time (naive datetimes are taken as UTC), e.g. 2025-07-02T12:00 ->
     2025.5: the year plus the elapsed fraction of it, to the second."""
-    if isinstance(when, dt.datetime):
-        if when.tzinfo is not None:
-            when = when.astimezone(dt.timezone.utc).replace(tzinfo=None)
-    elif isinstance(when, dt.date):
-        when = dt.datetime(when.year, when.month, when.day)
-    else:
-        raise TypeError(f"decimal_year: expected a datetime or date, got {type(when).__name__}")
-    start = dt.datetime(when.year, 1, 1)
-    end = dt.datetime(when.year + 1, 1, 1)
-    return when.year + (when - start).total_seconds() / (end - start).total_seconds()
+    when = _naive_utc(when)
+    start, length_s = _year_span(when.year)
+    return when.year + (when - start).total_seconds() / length_s
+
+
+def decimal_years_after(when: dt.datetime | dt.date, seconds: np.ndarray) -> np.ndarray:
+    """decimal_year(when + t) for every t of `seconds`, at once within when's year; the times
+    outside it one by one."""
+    when = _naive_utc(when)
+    start, length_s = _year_span(when.year)
+    into_s = (when - start).total_seconds() + np.asarray(seconds, dtype=float)
+    years = when.year + into_s / length_s
+    for i in np.flatnonzero((into_s < 0.0) | (into_s >= length_s)):
+        years[i] = decimal_year(when + dt.timedelta(seconds=float(seconds[i])))
+    return years
 
 
 def model_epoch(year: float) -> int:

@@ -62,6 +62,17 @@ def test_decimal_year():
     assert geomag.decimal_year(dt.datetime(2025, 1, 1, 3, tzinfo=plus3)) == 2025.0
 
 
+def test_decimal_years_after_a_time_equal_decimal_year_of_each_time():
+    plus3 = dt.timezone(dt.timedelta(hours=3))
+    for start in (dt.datetime(2025, 7, 2, 12), dt.datetime(2024, 12, 31, 23, 59, 0),   # the second crosses New Year
+                  dt.datetime(2025, 1, 1, 2, 59, 30, tzinfo=plus3)):                    # and this one back into 2024
+        seconds = np.array([-40.0, 0.0, 0.25, 59.5, 60.0, 3600.0, 1800.123456])
+        years = geomag.decimal_years_after(start, seconds)
+        one_by_one = [geomag.decimal_year(start + dt.timedelta(seconds=float(t))) for t in seconds]
+        np.testing.assert_allclose(years, one_by_one, rtol=0, atol=1e-12)   # a microsecond is 3e-14 yr
+    assert geomag.decimal_years_after(dt.datetime(2024, 12, 31, 23, 59), np.array([60.0]))[0] == 2025.0
+
+
 def test_model_chosen_by_date():
     assert geomag.model_epoch(2014.99) == 2010
     assert geomag.model_epoch(2017.0) == 2015

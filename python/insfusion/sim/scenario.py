@@ -77,7 +77,7 @@ def field_along(truth: Truth, t_s: np.ndarray, start: dt.datetime) -> np.ndarray
     t0, t1 = float(t_s[0]), float(t_s[-1])
     knots = np.linspace(t0, t1, max(2, int(math.ceil((t1 - t0) / FIELD_STEP_S)) + 1))
     lat, lon, h = truth.position_at(knots)
-    years = np.array([geomag.decimal_year(start + dt.timedelta(seconds=float(t))) for t in knots])
+    years = geomag.decimal_years_after(start, knots)
     field = geomag.field_ned_T(lat, lon, h, years)
     return np.column_stack([np.interp(t_s, knots, field[:, i]) for i in range(3)])
 
