@@ -89,6 +89,9 @@ def test_estimate_on_a_prefix_of_the_truth_or_a_subset_gives_the_same_errors():
     without = nav_errors(_traj(*(getattr(est, f)[:200] for f in ("t_s", "lat_rad", "lon_rad", "height_m")),
                                np.degrees(est.euler_rad[:200, 2])), truth, with_phi=False)
     assert without.phi_rad is None and prefix.phi_rad is not None
+    every = prefix.every(7)   # the NEES epochs of a Monte Carlo run: views of every 7th epoch
+    assert np.array_equal(every.t_s, prefix.t_s[::7]) and np.array_equal(every.phi_rad, prefix.phi_rad[::7])
+    assert np.array_equal(every.pos_ned_m, prefix.pos_ned_m[::7]) and without.every(7).phi_rad is None
     assert np.array_equal(without.euler_rad, prefix.euler_rad) and np.array_equal(without.pos_ned_m, prefix.pos_ned_m)
 
 

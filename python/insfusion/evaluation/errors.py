@@ -31,6 +31,12 @@ class NavErrors:
     euler_rad: np.ndarray    # (N, 3) droll, dpitch, dyaw, each wrapped to (-pi, pi]
     phi_rad: np.ndarray | None = None   # (N, 3) n-frame rotation error: C_hat = exp(-[phi x]) C
 
+    def every(self, step: int) -> "NavErrors":
+        """Every step-th epoch (views, no copies)."""
+        sl = slice(None, None, step)
+        return NavErrors(self.t_s[sl], self.pos_ned_m[sl], self.vel_ned_m_s[sl], self.euler_rad[sl],
+                         None if self.phi_rad is None else self.phi_rad[sl])
+
 
 def wrap_pi(a: np.ndarray) -> np.ndarray:
     """Angles wrapped to (-pi, pi]: a - 2 pi round(a / 2 pi), exact for |a| < pi (no detour through

@@ -60,9 +60,9 @@ def run_task(task: Task) -> dict:
 
     def evaluate(sol):
         err = nav_errors(sol.trajectory, ds.truth)
-        ne = nees(err, sol.cov_blocks)
+        ne = nees(err.every(step), sol.cov_blocks[::step])   # kept at the GNSS rate: computed there only
         return err, ne, {"metrics": metrics_from_errors(err, task.skip_s),
-                         "nees": {k: v[::step] for k, v in ne.items()}, "nis": nis_by_sensor(sol.innovations)}
+                         "nees": ne, "nis": nis_by_sensor(sol.innovations)}
 
     # the runs' notes are not kept: describe=False (the same solutions)
     if task.smooth:
@@ -99,7 +99,7 @@ def run_task(task: Task) -> dict:
             gnss_t_s=None if g is None else g.t_s, gnss_horizontal_m=None if g is None else np.hypot(
                 g.pos_ned_m[:, 0], g.pos_ned_m[:, 1]),
             ins_t_s=ie.t_s[s], ins_horizontal_m=hz[s],
-            nees_position=ne["position"][s])
+            nees_position=ne["position"])
     out["elapsed_s"] = time.perf_counter() - t0
     return out
 
