@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .config import Config
-from .dataset import Dataset
+from .dataset import Dataset, DatasetError
 from .dataset_checks import check_dataset
 from .gnss_noise import consider_unestimated_errors, gnss_array, unestimated_gnss_position_variance
 from .imu_noise import with_measured_noise
@@ -100,8 +100,14 @@ def run_engine(inputs: EngineInputs, engine: str = "cpp", smooth: bool = False) 
 
 
 def _measured_noise_notes(ds: Dataset, config: Config) -> list[str]:
-    """What prepare(describe=True) notes of the IMU noise measured on the data (imu_noise.py)."""
-    return with_measured_noise(config, without_repeated_imu_samples(ds)[0])[1]
+    """What prepare(describe=True) notes of the IMU noise measured on the data (imu_noise.py);
+    nothing for a dataset that prepare will refuse (its error is prepare's to raise)."""
+    ds = without_repeated_imu_samples(ds)[0]
+    try:
+        check_dataset(ds)
+    except DatasetError:
+        return []
+    return with_measured_noise(config, ds)[1]
 
 
 def run(ds: Dataset, config: Config | None = None, engine: str = "cpp", smooth: bool = False,

@@ -59,15 +59,18 @@ def decimal_year(when: dt.datetime | dt.date) -> float:
     return when.year + (when - start).total_seconds() / length_s
 
 
-def decimal_years_after(when: dt.datetime | dt.date, seconds: np.ndarray) -> np.ndarray:
-    """decimal_year(when + t) for every t of `seconds`, at once within when's year; the times
-    outside it one by one."""
+def decimal_years_after(when: dt.datetime | dt.date, seconds) -> np.ndarray:
+    """The decimal year of the UTC times `seconds` (any shape, finite) of elapsed time after
+    `when`: at once within when's year, the times outside it one by one."""
     when = _naive_utc(when)
+    seconds = np.asarray(seconds, dtype=float)
+    if not np.all(np.isfinite(seconds)):
+        raise ValueError("decimal_years_after: expected finite seconds")
     start, length_s = _year_span(when.year)
-    into_s = (when - start).total_seconds() + np.asarray(seconds, dtype=float)
-    years = when.year + into_s / length_s
+    into_s = (when - start).total_seconds() + seconds
+    years = np.asarray(when.year + into_s / length_s, dtype=float)
     for i in np.flatnonzero((into_s < 0.0) | (into_s >= length_s)):
-        years[i] = decimal_year(when + dt.timedelta(seconds=float(seconds[i])))
+        years.flat[i] = decimal_year(when + dt.timedelta(seconds=float(seconds.flat[i])))
     return years
 
 

@@ -104,3 +104,17 @@ def test_describe_false_gives_the_same_solution_without_the_noise_notes(from_dat
     from insfusion.engine import prepare
     prepared = prepare(ds, config).notes
     assert described.notes[len(ds.notes):len(ds.notes) + len(prepared)] == prepared
+
+
+def test_a_dataset_prepare_refuses_is_not_measured_beside_the_engine():
+    """run() measures the notes' noise on a second thread; on data that prepare refuses, that thread
+    measures nothing and the error is prepare's."""
+    from insfusion.dataset import DatasetError
+    from insfusion.engine import _measured_noise_notes, run
+    config = insfusion.Config.preset("paper")
+    ds = insfusion.simulate(config, mode="urban", seed=3, duration_s=30.0)
+    assert any("white noise measured" in n for n in _measured_noise_notes(ds, config))
+    ds.imu.gyro_rad_s[100, 0] = np.nan
+    assert _measured_noise_notes(ds, config) == []
+    with pytest.raises(DatasetError, match="sample 100 is not finite"):
+        run(ds, config)

@@ -95,3 +95,18 @@ def test_closed_form_quadratic_form_equals_a_linear_solve():
     # a d other than 3 takes the solve
     np.testing.assert_allclose(quadratic_form(e[:, :2], P[:, :2, :2]),
                                np.einsum("ni,ni->n", e[:, :2], np.linalg.solve(P[:, :2, :2], e[:, :2, None])[..., 0]))
+
+
+def test_nees_at_every_step_th_epoch_is_the_per_epoch_nees_there():
+    rng = np.random.default_rng(8)
+    n = 50
+    A = rng.standard_normal((n, 3, 3, 3))
+    cov = A @ np.swapaxes(A, -1, -2) + 0.1 * np.eye(3)
+    err = NavErrors(t_s=np.arange(n) * 0.01, pos_ned_m=rng.standard_normal((n, 3)),
+                    vel_ned_m_s=rng.standard_normal((n, 3)), euler_rad=rng.standard_normal((n, 3)),
+                    phi_rad=rng.standard_normal((n, 3)))
+    every, stepped = nees(err, cov), nees(err, cov, step=7)
+    for block in ("position", "velocity", "attitude"):
+        assert np.array_equal(stepped[block], every[block][::7])
+    with pytest.raises(ValueError, match="49 covariances for 50"):
+        nees(err, cov[:49], step=7)   # checked before the epochs are thinned

@@ -69,6 +69,9 @@ def test_wrap_pi_is_half_open_and_exact_inside():
     assert np.all((w > -pi) & (w <= pi))
     turns = (a - w) / (2 * pi)   # a whole number of turns taken off
     assert np.max(np.abs(turns - np.round(turns))) < 1e-9
+    odd = (2 * np.arange(-1000, 1000) + 1) * pi   # a / 2 pi rounds either way near k + 1/2
+    w = wrap_pi(odd)
+    assert np.all((w > -pi) & (w <= pi)) and np.allclose(np.abs(w), pi)
 
 
 def test_estimate_on_a_prefix_of_the_truth_or_a_subset_gives_the_same_errors():
@@ -93,6 +96,21 @@ def test_estimate_on_a_prefix_of_the_truth_or_a_subset_gives_the_same_errors():
     assert np.array_equal(every.t_s, prefix.t_s[::7]) and np.array_equal(every.phi_rad, prefix.phi_rad[::7])
     assert np.array_equal(every.pos_ned_m, prefix.pos_ned_m[::7]) and without.every(7).phi_rad is None
     assert np.array_equal(without.euler_rad, prefix.euler_rad) and np.array_equal(without.pos_ned_m, prefix.pos_ned_m)
+
+
+def test_a_bad_truth_is_refused_on_the_prefix_path_too():
+    t = np.arange(4.0)
+    good = _traj(t, np.full(4, 0.9), np.full(4, 0.5), np.zeros(4), np.zeros(4))
+    for bad_t, why in ((np.array([0.0, 1.0, 1.0, 2.0]), "not strictly increasing"),
+                       (np.array([2.0, 1.0, 3.0, 4.0]), "not strictly increasing")):
+        truth = _traj(bad_t, np.full(4, 0.9), np.full(4, 0.5), np.zeros(4), np.zeros(4))
+        est = _traj(bad_t[:3], np.full(3, 0.9), np.full(3, 0.5), np.zeros(3), np.zeros(3))   # the truth's own prefix
+        with pytest.raises(EvaluationError, match=why):
+            nav_errors(est, truth)
+    empty = _traj(np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0))
+    with pytest.raises(EvaluationError, match="no epochs"):
+        nav_errors(empty, empty)
+    assert nav_errors(good, good).t_s.size == 4
 
 
 def test_average_over_runs():

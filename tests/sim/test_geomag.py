@@ -71,6 +71,12 @@ def test_decimal_years_after_a_time_equal_decimal_year_of_each_time():
         one_by_one = [geomag.decimal_year(start + dt.timedelta(seconds=float(t))) for t in seconds]
         np.testing.assert_allclose(years, one_by_one, rtol=0, atol=1e-12)   # a microsecond is 3e-14 yr
     assert geomag.decimal_years_after(dt.datetime(2024, 12, 31, 23, 59), np.array([60.0]))[0] == 2025.0
+    start = dt.datetime(2024, 12, 31, 23, 59)
+    grid = geomag.decimal_years_after(start, np.array([[0.0, 60.0], [30.0, 120.0]]))   # any shape
+    assert grid.shape == (2, 2) and grid[0, 1] == 2025.0 and grid[1, 1] > 2025.0 > grid[1, 0]
+    assert float(geomag.decimal_years_after(start, 60.0)) == 2025.0
+    with pytest.raises(ValueError, match="finite"):
+        geomag.decimal_years_after(start, np.array([0.0, np.nan]))
 
 
 def test_model_chosen_by_date():

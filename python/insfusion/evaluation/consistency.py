@@ -50,10 +50,12 @@ def quadratic_form(e: np.ndarray, P: np.ndarray) -> np.ndarray:
     return (a00 * x * x + a11 * y * y + a22 * z * z + 2.0 * (a01 * x * y + a02 * x * z + a12 * y * z)) / det
 
 
-def nees(err: NavErrors, cov_blocks: np.ndarray) -> dict[str, np.ndarray]:
-    """Per-epoch NEES of each block; cov_blocks (N, 3, 3, 3): position, velocity, attitude."""
+def nees(err: NavErrors, cov_blocks: np.ndarray, step: int = 1) -> dict[str, np.ndarray]:
+    """NEES of each block at every step-th epoch; cov_blocks (N, 3, 3, 3): position, velocity,
+    attitude, one per error epoch."""
     if cov_blocks.shape[0] != err.t_s.size:
         raise ValueError(f"nees: {cov_blocks.shape[0]} covariances for {err.t_s.size} error epochs")
+    err, cov_blocks = err.every(step), cov_blocks[::step]
     phi = err.phi_rad if err.phi_rad is not None else err.euler_rad
     return {"position": quadratic_form(err.pos_ned_m, cov_blocks[:, 0]),
             "velocity": quadratic_form(err.vel_ned_m_s, cov_blocks[:, 1]),

@@ -43,16 +43,22 @@ def wrap_pi(a: np.ndarray) -> np.ndarray:
     a + pi), and a third of the time of np.mod."""
     a = np.asarray(a, float)
     w = a - (2.0 * np.pi) * np.rint(a * (0.5 / np.pi))
-    return np.where(w == -np.pi, np.pi, w)
+    # near an odd multiple of pi the rounding of a / 2 pi may land a turn off: back into (-pi, pi]
+    return np.where(w <= -np.pi, w + 2.0 * np.pi, np.where(w > np.pi, w - 2.0 * np.pi, w))
+
+
+def check_truth_times(t_truth: np.ndarray) -> None:
+    """EvaluationError unless the truth has epochs at strictly increasing times."""
+    if t_truth.size == 0:
+        raise EvaluationError("the truth has no epochs")
+    if np.any(np.diff(t_truth) <= 0):
+        raise EvaluationError("the truth's times are not strictly increasing")
 
 
 def match_times(t_est: np.ndarray, t_truth: np.ndarray, what: str = "estimate") -> np.ndarray:
     """Index into t_truth of every epoch of t_est; EvaluationError if one has no exact match."""
     t_est, t_truth = np.asarray(t_est, float), np.asarray(t_truth, float)
-    if t_truth.size == 0:
-        raise EvaluationError("the truth has no epochs")
-    if np.any(np.diff(t_truth) <= 0):
-        raise EvaluationError("the truth's times are not strictly increasing")
+    check_truth_times(t_truth)
     k = np.clip(np.searchsorted(t_truth, t_est), 0, t_truth.size - 1)
     km = np.clip(k - 1, 0, t_truth.size - 1)
     k = np.where(np.abs(t_truth[km] - t_est) < np.abs(t_truth[k] - t_est), km, k)
@@ -131,6 +137,7 @@ def nav_errors(est: Trajectory, truth: Trajectory, what: str = "solution", with_
     """Errors of `est` against `truth` at est's epochs (exact time match); with_phi=False leaves
     out the attitude error vector, which only the NEES needs (a third of the time)."""
     n = np.asarray(est.t_s).size
+    check_truth_times(np.asarray(truth.t_s, float))
     if n <= truth.t_s.size and np.array_equal(est.t_s, truth.t_s[:n]):
         k = slice(0, n)    # the estimate on the truth's own first n epochs (a run of a simulation): no copies
     else:

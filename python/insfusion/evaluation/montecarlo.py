@@ -60,7 +60,7 @@ def run_task(task: Task) -> dict:
 
     def evaluate(sol):
         err = nav_errors(sol.trajectory, ds.truth)
-        ne = nees(err.every(step), sol.cov_blocks[::step])   # kept at the GNSS rate: computed there only
+        ne = nees(err, sol.cov_blocks, step)   # kept at the GNSS rate: computed there only
         return err, ne, {"metrics": metrics_from_errors(err, task.skip_s),
                          "nees": ne, "nis": nis_by_sensor(sol.innovations)}
 
