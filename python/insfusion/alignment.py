@@ -28,6 +28,7 @@ import numpy as np
 
 from .config import Config
 from .dataset import Dataset
+from .vectors import row_norms
 
 STILL_STD_FACTOR = 3.0          # window std <= factor x the log's quiet-window std ...
 STILL_GYRO_STD_DEG_S = 0.5      # ... or below this vibration allowance
@@ -166,7 +167,7 @@ def find_still_window(ds: Dataset, min_s: float = 1.0, max_s: float = 5.0):
     for k in range(3):
         quiet &= (ws[:, k] <= lim_w[k]) & (fs[:, k] <= lim_f[k])
     still = (quiet & (np.einsum("ij,ij->i", wm, wm) <= math.radians(STILL_MEAN_RATE_DEG_S) ** 2)
-             & (np.abs(np.sqrt(np.einsum("ij,ij->i", fm, fm)) - g0) <= STILL_G_TOLERANCE_M_S2))
+             & (np.abs(row_norms(fm) - g0) <= STILL_G_TOLERANCE_M_S2))
     crit = (f"gyro std <= {fmt3(np.degrees(lim_w))} deg/s, accel std <= {fmt3(lim_f)} m/s^2, "
             f"|mean rate| <= {STILL_MEAN_RATE_DEG_S:g} deg/s")
     for i0 in np.flatnonzero(still):

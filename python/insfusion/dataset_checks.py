@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .dataset import Dataset, DatasetError
+from .vectors import row_norms
 
 
 @dataclass(frozen=True)
@@ -90,30 +91,24 @@ MAX_FIELD_T = 1e-3                        # 1 mT: twenty times the Earth's field
 FIELD_UNITS = ((0.1, 1.0, "gauss", 1e-4), (10.0, 100.0, "uT", 1e-6), (1e4, 1e5, "nT", 1e-9))
 
 
-def _row_norms(a: np.ndarray) -> np.ndarray:
-    """|a_k| of each row of (N, 3) a (einsum: a third of the time of a reduction along rows of three)."""
-    a = np.asarray(a, dtype=float)   # integer samples: squares in floating point
-    return np.sqrt(np.einsum("ij,ij->i", a, a))
-
-
 def check_units(ds: Dataset) -> None:
     """Units told by magnitude, where a wrong one cannot be mistaken for data: angular rate above
     any gyro's range (deg/s given for rad/s), a specific force that is about 1 throughout (g for
     m/s^2), a field above 1 mT (gauss, uT or nT for T), latitude or longitude beyond +-pi
     (degrees for radians)."""
     src = ds.source
-    rate = _row_norms(ds.imu.gyro_rad_s)
+    rate = row_norms(ds.imu.gyro_rad_s)
     p99 = float(np.percentile(rate, 99))
     if p99 > MAX_GYRO_RAD_S:
         raise DatasetError(f"{src}: imu.gyro_rad_s: 99th percentile of the rate {p99:.4g} is above any gyro's range "
                            f"({MAX_GYRO_RAD_S:.1f} rad/s = 2000 deg/s): expected rad/s; deg/s given? (times pi/180)")
-    force = _row_norms(ds.imu.accel_m_s2)
+    force = row_norms(ds.imu.accel_m_s2)
     med = float(np.median(force))
     if 0.7 < med < 1.5 and float(force.max()) < 3.0:
         raise DatasetError(f"{src}: imu.accel_m_s2: the specific force is about {med:.3g} throughout: expected m/s^2 "
                            "(about 9.8 at rest); g given? (times 9.80665)")
     if ds.mag is not None and ds.mag.field_b_T.shape[0]:
-        field = float(np.median(_row_norms(ds.mag.field_b_T)))
+        field = float(np.median(row_norms(ds.mag.field_b_T)))
         if field > MAX_FIELD_T:
             guess = next((f"; {unit} given? (times {k:g})" for lo, hi, unit, k in FIELD_UNITS if lo <= field <= hi), "")
             raise DatasetError(f"{src}: mag.field_b_T: median field strength {field:.4g}: expected tesla (the Earth's "

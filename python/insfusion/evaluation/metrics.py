@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from ..vectors import row_norms
 from .errors import NavErrors
 
 TABLE_KEYS = ("horizontal_position_m", "vertical_position_m", "velocity_m_s", "roll_pitch_deg", "heading_deg")
@@ -27,12 +28,12 @@ LABELS = {"horizontal_position_m": "horizontal position error, m", "vertical_pos
 
 def error_magnitudes(err: NavErrors) -> dict[str, np.ndarray]:
     """Per-epoch error e_k of each Table 1 row (NaN-free rows only)."""
-    d, v = err.pos_ned_m, np.asarray(err.vel_ned_m_s, float)
+    d = err.pos_ned_m
     de = np.degrees(err.euler_rad)
-    # sqrt of sums of squares: a quarter of np.hypot's time and half of norm(axis=1)'s over 30 min
+    # sqrt of a sum of squares: a quarter of np.hypot's time over 30 min
     return {"horizontal_position_m": np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]),
             "vertical_position_m": np.abs(d[:, 2]),
-            "velocity_m_s": np.sqrt(np.einsum("ij,ij->i", v, v)),
+            "velocity_m_s": row_norms(err.vel_ned_m_s),
             "roll_pitch_deg": np.sqrt((de[:, 0] ** 2 + de[:, 1] ** 2) / 2.0),
             "heading_deg": np.abs(de[:, 2])}
 
