@@ -87,7 +87,7 @@ def consider_unestimated_errors(out: dict, config: Config, gnss: np.ndarray) -> 
     var_ned = unestimated_gnss_position_variance(config, gnss)
     if not np.any(var_ned):
         return
-    # axis by axis: numpy's loops over rows of three cost three times as much (30 min: 19 to 6 ms)
+    # axis by axis: numpy's loops over rows of three made this 21 ms over 30 min, 11 ms now
     for i in range(3):
         out["cov_blocks"][:, 0, i, i] += var_ned[i]
         std = out["std"][:, i]

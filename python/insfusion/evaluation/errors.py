@@ -137,8 +137,8 @@ def nav_errors(est: Trajectory, truth: Trajectory, what: str = "solution", with_
     """Errors of `est` against `truth` at est's epochs (exact time match); with_phi=False leaves
     out the attitude error vector, which only the NEES needs (a third of the time)."""
     n = np.asarray(est.t_s).size
-    check_truth_times(np.asarray(truth.t_s, float))
     if n <= truth.t_s.size and np.array_equal(est.t_s, truth.t_s[:n]):
+        check_truth_times(np.asarray(truth.t_s, float))   # as match_times does on the other path
         k = slice(0, n)    # the estimate on the truth's own first n epochs (a run of a simulation): no copies
     else:
         k = match_times(est.t_s, truth.t_s, what)
