@@ -270,10 +270,12 @@ def _trajectory_from_columns(c: dict[str, np.ndarray]) -> Trajectory:
         euler_rad=np.radians(np.column_stack([c["roll_deg"], c["pitch_deg"], c["yaw_deg"]])))
 
 
-def trajectory_table(traj: Trajectory) -> np.ndarray:
-    """The truth/solution columns (TRAJECTORY_COLUMNS) as an array, degrees on disk."""
-    return np.column_stack([traj.t_s, np.degrees(traj.lat_rad), np.degrees(traj.lon_rad),
-                            traj.height_m, traj.vel_ned_m_s, np.degrees(traj.euler_rad)])
+def trajectory_columns(traj: Trajectory) -> list[np.ndarray]:
+    """The truth/solution columns (TRAJECTORY_COLUMNS) in order, degrees on disk: each an (N,)
+    array, or the (N, 3) velocity, as write_numbers takes them (stacked into rows first, they were
+    only transposed back into columns)."""
+    return [traj.t_s, np.degrees(traj.lat_rad), np.degrees(traj.lon_rad), traj.height_m, traj.vel_ned_m_s,
+            *(np.degrees(traj.euler_rad[:, k]) for k in range(3))]
 
 
 def read_trajectory(path: str | Path) -> Trajectory:
@@ -446,7 +448,7 @@ def write_dataset(ds: Dataset, folder: str | Path) -> Path:
     if ds.mag is not None:
         tables.append((folder / "mag.csv", MAG_FILE_COLUMNS, [ds.mag.t_s, ds.mag.field_b_T * 1e6]))
     if ds.truth is not None:
-        tables.append((folder / "truth.csv", TRAJECTORY_COLUMNS, [trajectory_table(ds.truth)]))
+        tables.append((folder / "truth.csv", TRAJECTORY_COLUMNS, trajectory_columns(ds.truth)))
     with ThreadPoolExecutor(max_workers=len(tables)) as pool:
         for done in [pool.submit(write_numbers, *table) for table in tables]:
             done.result()   # a write's error, raised here

@@ -3,12 +3,13 @@ per-update innovations; written as `solution.csv` (DESIGN.md §5) and `innovatio
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .dataset import TRAJECTORY_COLUMNS, Trajectory, read_csv_columns, trajectory_table
+from .dataset import TRAJECTORY_COLUMNS, Trajectory, read_csv_columns, trajectory_columns
 from .numbers_csv import write_numbers
 from .params import INNOVATION_COLUMNS
 
@@ -47,9 +48,10 @@ def euler_std(euler_rad: np.ndarray, P_att: np.ndarray) -> np.ndarray:
         v = a * a * P00 + b * b * P11 + 2.0 * a * b * P01
         return v if c is None else v + c * c * P22 + 2.0 * (a * c * P02 + b * c * P12)
 
-    var = np.column_stack([row_variance(cy / cp, sy / cp), row_variance(-sy, cy),
-                           row_variance(cy * tp, sy * tp, np.ones_like(tp))])
-    return np.sqrt(np.clip(var, 0.0, None))
+    var = np.empty((3, tp.size))   # filled by angle, returned as its (N, 3) transpose: each angle's column contiguous
+    var[0], var[1] = row_variance(cy / cp, sy / cp), row_variance(-sy, cy)
+    var[2] = row_variance(cy * tp, sy * tp, np.ones_like(tp))
+    return np.sqrt(np.clip(var.T, 0.0, None))
 
 
 @dataclass
@@ -97,19 +99,27 @@ class Solution:
 
     def table(self) -> list[np.ndarray]:
         """The solution.csv columns (self.columns()), in their on-disk units, as blocks of
-        consecutive columns, each (N,) or (N, k) (stacking them first would only copy them)."""
+        consecutive columns, each (N,) or (N, k) (stacking them first would only copy them). A block
+        converted to its unit is converted column by column: whole, it was copied again into columns."""
         from .evaluation.errors import radii
         traj = self.trajectory
         M, N = radii(traj.lat_rad)
         std_lat_deg = np.degrees(self.std_ned_m[:, 0] / (M + traj.height_m))
         std_lon_deg = np.degrees(self.std_ned_m[:, 1] / ((N + traj.height_m) * np.cos(traj.lat_rad)))
+
+        def scaled(block: np.ndarray, factor: float) -> list[np.ndarray]:
+            return [block[:, k] * factor for k in range(block.shape[1])]
+
+        optional = []
+        for name in self.block_estimates:
+            factor = OPTIONAL_BLOCK_COLUMNS[name][1]
+            optional += scaled(self.block_estimates[name], factor) + scaled(self.block_std[name], factor)
         return [
-            trajectory_table(traj), std_lat_deg, std_lon_deg, self.std_ned_m[:, 2], self.std_vel_ned_m_s,
-            np.degrees(self.std_euler_rad), self.std_ned_m[:, 0:2],
-            self.gyro_bias_rad_s * RAD_S_TO_DEG_H, self.accel_bias_m_s2,
-            self.std_gyro_bias_rad_s * RAD_S_TO_DEG_H, self.std_accel_bias_m_s2,
-            *[a for name in self.block_estimates for a in (self.block_estimates[name] * OPTIONAL_BLOCK_COLUMNS[name][1],
-                                                           self.block_std[name] * OPTIONAL_BLOCK_COLUMNS[name][1])]]
+            *trajectory_columns(traj), std_lat_deg, std_lon_deg, self.std_ned_m[:, 2], self.std_vel_ned_m_s,
+            *(np.degrees(self.std_euler_rad[:, k]) for k in range(3)), self.std_ned_m[:, 0:2],
+            *scaled(self.gyro_bias_rad_s, RAD_S_TO_DEG_H), self.accel_bias_m_s2,
+            *scaled(self.std_gyro_bias_rad_s, RAD_S_TO_DEG_H), self.std_accel_bias_m_s2,
+            *optional]
 
     def write_table(self, path: str | Path) -> Path:
         """Write the solution.csv columns (self.columns()) to path."""
@@ -118,12 +128,16 @@ class Solution:
         return write_numbers(path, self.columns(), self.table())
 
     def write(self, folder: str | Path) -> Path:
-        """Write solution.csv, innovations.csv and summary.txt into folder."""
+        """Write solution.csv, innovations.csv and summary.txt into folder; the innovations on a
+        second thread while solution.csv is written (polars formats without the GIL)."""
         folder = Path(folder)
-        self.write_table(folder / "solution.csv")
+        folder.mkdir(parents=True, exist_ok=True)
         inn = self.innovations
-        write_numbers(folder / "innovations.csv", list(INNOVATION_COLUMNS),
-                      [inn[:, 0], inn[:, 1:3].astype(np.int64), inn[:, 3:]])
+        with ThreadPoolExecutor(max_workers=1) as beside:
+            innovations = beside.submit(write_numbers, folder / "innovations.csv", list(INNOVATION_COLUMNS),
+                                        [inn[:, 0], inn[:, 1:3].astype(np.int64), inn[:, 3:]])
+            self.write_table(folder / "solution.csv")
+            innovations.result()   # its error, raised here
         (folder / "summary.txt").write_text("\n".join(self.notes) + "\n", encoding="utf-8")
         return folder / "solution.csv"
 
