@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .numbers_csv import read_numbers, write_numbers
-from .toml_file import read_text, read_toml
+from .toml_file import decode_text, read_bytes, read_toml
 
 
 class DatasetError(ValueError):
@@ -186,22 +186,23 @@ def read_csv_columns(path: Path, required: list[str], optional: list[str] = ()) 
     Errors name the file, the line and the column. Empty cells (and nan) read as NaN only in
     optional columns; required columns must hold finite numbers, and no column an infinity."""
     expected = f"a CSV of numbers with a header line {', '.join(required)}"
-    text = read_text(path, DatasetError, expected)
-    if not text or text.isspace():
+    data = read_bytes(path, DatasetError)   # decoded whole only for the line reader below
+    if not data.strip():
         raise DatasetError(f"{path}: empty file, expected a header line with columns "
                            f"{', '.join(required)}")
-    header = [c.strip() for c in text.partition("\n")[0].rstrip("\r").split(",")]
+    first_line = decode_text(path, data.partition(b"\n")[0], DatasetError, expected)
+    header = [c.strip() for c in first_line.rstrip("\r").split(",")]
     missing = [c for c in required if c not in header]
     if missing:
         raise DatasetError(f"{path}: line 1: missing column(s) {', '.join(missing)}; "
                            f"the header has {', '.join(header)}")
     wanted = list(required) + [c for c in optional if c in header]
     index = [header.index(c) for c in wanted]
-    fast = read_numbers(path, text, len(header))
+    fast = read_numbers(data, len(header))
     if (fast is not None and np.all(np.isfinite(fast[:, [header.index(c) for c in required]]))
             and not np.any(np.isinf(fast[:, index]))):
         return {col: fast[:, k].copy() for col, k in zip(wanted, index)}
-    rows = text.splitlines()[1:]
+    rows = decode_text(path, data, DatasetError, expected).splitlines()[1:]
     data = np.empty((len(rows), len(wanted)))
     for i, line in enumerate(rows):
         cells = line.split(",")

@@ -3,9 +3,10 @@ per line; an empty cell or NaN means "not given"), read and written through pola
 parser with exact float parsing and a writer with shortest round-trip formatting.
 
 The same reader serves headerless tables split by another single character (the KF-GINS text
-files, io/kfgins.py). Only the well-formed case goes through polars. `read_numbers` returns None for anything it
-cannot vouch for (a short or long row, a blank line, a cell that is not a number), so that the
-caller re-reads line by line and names the first bad cell (dataset.read_csv_columns)."""
+files, io/kfgins.py). Only the well-formed case goes through polars. `read_numbers` returns None
+for anything it cannot vouch for (a short or long row, a blank line, an empty cell, a cell that is
+not a number), so that the caller re-reads line by line: dataset.read_csv_columns then names the
+first bad cell, or reads the empty cells as NaN."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -13,26 +14,23 @@ from pathlib import Path
 import numpy as np
 
 
-def read_numbers(source: Path | bytes, text: str, n_columns: int, *, separator: str = ",",
+def read_numbers(source: Path | bytes, n_columns: int, *, separator: str = ",",
                  header: bool = True) -> np.ndarray | None:
-    """The rows of `text` (below its header line if `header`), read by polars from `source` (the
-    file, or the bytes of `text`) as an (rows, n_columns) float64 array, empty cells as NaN; None
-    unless every line holds exactly n_columns cells of numbers split by one `separator` each."""
+    """The rows of `source` (a file, or its bytes) below its header line if `header`, read by
+    polars as an (rows, n_columns) float64 array; None unless every line holds exactly n_columns
+    numbers split by one `separator` each. Polars refuses a long row, a quote (no quoting: a
+    quoted number is not a number here) and a cell that is not a number, and leaves a blank line,
+    a short row and an empty cell null: so no counting of lines and separators beforehand."""
     import polars as pl
 
-    start = text.find("\n") + 1 if header else 0     # where the rows begin (counted in place: no copy)
-    if (header and start == 0) or start == len(text):
-        return np.empty((0, n_columns))
-    rows = text.count("\n", start) + (0 if text.endswith("\n") else 1)
-    if text.count(separator, start) != rows * (n_columns - 1) or text.find('"', start) >= 0:
-        return None   # a short or long row, or a blank line (polars would fill it with nulls)
     try:
         frame = pl.read_csv(source, has_header=False, skip_rows=1 if header else 0, separator=separator,
-                            schema={f"c{k}": pl.Float64 for k in range(n_columns)})
+                            quote_char=None, schema={f"c{k}": pl.Float64 for k in range(n_columns)})
     except (pl.exceptions.PolarsError, ValueError, OSError):
         return None
-    data = frame.to_numpy()
-    return data if data.shape == (rows, n_columns) else None
+    if any(frame.null_count().row(0)):
+        return None
+    return frame.to_numpy()
 
 
 def write_numbers(path: str | Path, names: list[str], parts: list[np.ndarray]) -> Path:

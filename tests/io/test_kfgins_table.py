@@ -12,9 +12,10 @@ ROWS = np.array([[118818.0, 1.047677470538154e-4, -4.02e-05, 0.1, -8.3e-4, 2.2e-
                  [118818.02, 1.2e-4, 6.43e-05, -1.74e-05, -3.8e-05, 1.1e-3, 9.81]])
 
 
-def _fast(path, text: str):
-    """The fast path as read_table calls it: with the first data line."""
-    return _read_table_fast(path, text, text.strip().partition("\n")[0], 7)
+def _fast(path):
+    """The fast path as read_table calls it: the file's bytes with their first data line."""
+    raw = path.read_bytes()
+    return _read_table_fast(raw, raw.strip().partition(b"\n")[0], 7)
 
 
 def _lines(sep: str, eol: str = "\n") -> str:
@@ -35,7 +36,7 @@ def _lines(sep: str, eol: str = "\n") -> str:
 def test_every_separation_reads_the_same_numbers_on_the_fast_path(tmp_path, text):
     path = tmp_path / "IMU.txt"
     path.write_bytes(text.encode())
-    fast = _fast(path, text)
+    fast = _fast(path)
     assert fast is not None, "the fast path handed a well-formed table back"
     np.testing.assert_array_equal(fast, ROWS)
     np.testing.assert_array_equal(read_table(path, (7, 8), "IMU"), ROWS)
@@ -53,7 +54,7 @@ def test_every_separation_reads_the_same_numbers_on_the_fast_path(tmp_path, text
 def test_what_the_fast_path_cannot_vouch_for_goes_to_the_line_reader(tmp_path, text, message):
     path = tmp_path / "IMU.txt"
     path.write_bytes(text.encode())
-    fast = _fast(path, text)
+    fast = _fast(path)
     assert fast is None or not np.all(np.isfinite(fast))
     if message is None:
         np.testing.assert_array_equal(read_table(path, (7, 8), "IMU"), ROWS)
@@ -68,8 +69,7 @@ def test_a_written_imu_file_reads_back_exactly(tmp_path):
     sow = 300000.0 + np.arange(2000) * 0.005
     gyro, accel = rng.normal(0, 0.3, (2000, 3)), rng.normal(0, 3.0, (2000, 3)) + [0, 0, -9.8]
     path = write_imu_file(tmp_path / "IMU.txt", sow, gyro, accel)
-    text = path.read_text()
-    assert _fast(path, text) is not None
+    assert _fast(path) is not None
     t, gyro_back, accel_back, _ = read_imu_file(path)
     np.testing.assert_array_equal(t, sow)
     np.testing.assert_allclose(gyro_back, gyro, rtol=1e-12)   # increment / interval: one rounding each way

@@ -10,7 +10,7 @@ from insfusion.numbers_csv import read_numbers, write_numbers
 
 
 def _read(path: Path, n_columns: int):
-    return read_numbers(path, path.read_text(encoding="utf-8"), n_columns)
+    return read_numbers(path, n_columns)
 
 
 def test_round_trip_is_exact_and_takes_the_fast_path(tmp_path):
@@ -51,3 +51,23 @@ def test_header_only_and_crlf(tmp_path):
     path = tmp_path / "crlf.csv"
     path.write_bytes(b"a,b\r\n1,2\r\n3,4\r\n")
     np.testing.assert_array_equal(read_csv_columns(path, ["a", "b"])["b"], [2.0, 4.0])
+
+
+def test_an_empty_cell_leaves_the_fast_path_and_reads_as_nan_where_optional(tmp_path):
+    path = tmp_path / "gaps.csv"
+    path.write_text("t_s,a,b\n0,1,2\n1,,3\n", encoding="utf-8")
+    assert _read(path, 3) is None                      # polars leaves it null: not vouched for
+    got = read_csv_columns(path, ["t_s", "b"], ["a"])
+    np.testing.assert_array_equal(got["a"], [1.0, np.nan])
+    with pytest.raises(DatasetError, match="line 3, column a: expected a number, got ''"):
+        read_csv_columns(path, ["t_s", "a", "b"])
+
+
+def test_bytes_that_are_not_utf8_are_named_in_the_header_and_in_a_row(tmp_path):
+    path = tmp_path / "bad.csv"
+    path.write_bytes(b"t_s,\xff\n0,1\n")
+    with pytest.raises(DatasetError, match=r"line 1: not text \(byte 0xff at offset 4 is not UTF-8\)"):
+        read_csv_columns(path, ["t_s"])
+    path.write_bytes(b"t_s,a\n0,1\n1,\xe9\n")
+    with pytest.raises(DatasetError, match=r"line 3: not text \(byte 0xe9 at offset 12 is not UTF-8\)"):
+        read_csv_columns(path, ["t_s", "a"])

@@ -12,12 +12,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..dataset import Dataset, DatasetError, ImuData
-from ..toml_file import read_text
+from ..toml_file import read_bytes, read_text
 
 __all__ = ["DatasetError", "C_NED_ENU", "C_FRD_FLU", "rot_rpy", "q_from_C", "C_from_q",
            "q_normalize", "euler_from_C", "gps_to_utc", "utc_to_gps", "find_gaps",
            "rate_line", "empty_imu", "UTC", "GPS_EPOCH", "datetime_from_ns",
-           "check_known_options", "read_text"]
+           "check_known_options", "read_bytes", "read_text"]
 
 UTC = dt.timezone.utc
 GPS_EPOCH = dt.datetime(1980, 1, 6, tzinfo=UTC)

@@ -40,7 +40,7 @@ import numpy as np
 from ..dataset import Dataset, GnssData, ImuData, InitialState, Trajectory, check_lat_lon, check_times
 from ..dataset_checks import MAX_TIME_S
 from ..numbers_csv import read_numbers
-from ._common import (UTC, DatasetError, empty_imu, fmt_vec, gps_to_utc, rate_line, read_text,
+from ._common import (UTC, DatasetError, empty_imu, fmt_vec, gps_to_utc, rate_line, read_bytes, read_text,
                       utc_to_gps)
 
 MGAL = 1e-5     # m/s^2
@@ -52,20 +52,17 @@ def read_table(path: str | Path, allowed: tuple[int, ...], what: str) -> np.ndar
 
     Blank lines and lines starting with # or % are skipped. Errors name the file and line."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8", errors="replace")
-    except OSError as exc:
-        raise DatasetError(f"{path}: cannot read: {exc.strerror}") from None
-    first_line = _FIRST_LINE.search(text)
-    first = first_line.group() if first_line else ""
-    ncol = len(first.replace(",", " ").split())
-    if first[:1] not in "#%" and ncol in allowed:
-        data = _read_table_fast(path, text, first, ncol)
+    raw = read_bytes(path, DatasetError)
+    first_line = _FIRST_LINE.search(raw)
+    first = first_line.group() if first_line else b""
+    ncol = len(first.replace(b",", b" ").split())
+    if first[:1] not in b"#%" and ncol in allowed:
+        data = _read_table_fast(raw, first, ncol)
         if data is not None and np.all(np.isfinite(data)):
             return data
     rows = []
     ncol = None
-    for lineno, line in enumerate(text.splitlines(), start=1):
+    for lineno, line in enumerate(raw.decode("utf-8", errors="replace").splitlines(), start=1):
         s = line.strip()
         if not s or s[0] in "#%":
             continue
@@ -92,26 +89,26 @@ def read_table(path: str | Path, allowed: tuple[int, ...], what: str) -> np.ndar
     return data
 
 
-_FIRST_LINE = re.compile(r"\S.*")
+_FIRST_LINE = re.compile(rb"\S.*")
 # what the line reader takes for one separator: a run of spaces, tabs, commas (and a CR)
-_SEPARATOR_RUN = re.compile(r"[ \t,\r]+")
-_LINE_EDGE = re.compile(r" ?\n ?")
+_SEPARATOR_RUN = re.compile(rb"[ \t,\r]+")
+_LINE_EDGE = re.compile(rb" ?\n ?")
 
 
-def _read_table_fast(path: Path, text: str, first: str, ncol: int) -> np.ndarray | None:
-    """The table through polars; None for anything it cannot vouch for (a comment or blank line,
-    a short or long line, a cell that is not a number), which the line reader then names.
+def _read_table_fast(raw: bytes, first: bytes, ncol: int) -> np.ndarray | None:
+    """The table of a file's bytes `raw` through polars; None for anything it cannot vouch for (a
+    comment or blank line, a short or long line, a cell that is not a number), which the line
+    reader then names.
 
     A file split by single spaces (as the writer writes it) is read as it is: any other spacing
-    there is an empty cell to polars, i.e. NaN, or a parse error. Then, or when the first data
-    line `first` holds a tab or a comma, the separators are brought to one space each and polars
-    reads that."""
-    if "\t" not in first and "," not in first:
-        data = read_numbers(path, text, ncol, separator=" ", header=False)
+    there is an empty cell to polars, or a parse error. Then, or when the first data line `first`
+    holds a tab or a comma, the separators are brought to one space each and polars reads that."""
+    if b"\t" not in first and b"," not in first:
+        data = read_numbers(raw, ncol, separator=" ", header=False)
         if data is not None and np.all(np.isfinite(data)):
             return data
-    text = _LINE_EDGE.sub("\n", _SEPARATOR_RUN.sub(" ", text)).strip(" \n")
-    return read_numbers(text.encode("utf-8"), text, ncol, separator=" ", header=False)
+    raw = _LINE_EDGE.sub(b"\n", _SEPARATOR_RUN.sub(b" ", raw)).strip(b" \n")
+    return read_numbers(raw, ncol, separator=" ", header=False)
 
 
 def _is_float(c: str) -> bool:
