@@ -1,0 +1,119 @@
+#!/usr/bin/env python3
+"""insfusion against KF-GINS (i2Nav-WHU's open loosely coupled INS/GNSS in C++) on the same KF-GINS
+text files, both as whole processes, what a user times with a stopwatch.
+
+    python tools/kfgins_bench.py --kfgins /path/to/KF-GINS [--runs 3] [--cases 1800:100,3600:200] [--json FILE]
+
+For each case (duration s : IMU rate Hz) an urban drive is simulated (preset `paper`, its IMU at
+that rate) and written as KF-GINS files by `write_kfgins` (IMU.txt, GNSS.txt, truth.nav and a
+kf-gins.yaml that runs them, its noise from the simulated sensors). Then `KF-GINS kf-gins.yaml` and
+`python -m insfusion run kf-gins.yaml --out DIR` run in turn, --runs times each, pair by pair so
+that the machine's drift in speed falls on both alike. Printed: each one's median wall, user and
+system seconds, the median of the pairs' wall ratios, and each one's accuracy against the
+simulated truth (KF-GINS's KF_GINS_Navresult.nav, insfusion's solution.csv; RMS of the Table 1
+rows), so that the speed is not bought with accuracy. Both write every IMU epoch: KF-GINS its
+navigation result, IMU errors and state 1-sigma, insfusion its solution.csv and innovations.
+
+KF-GINS is not part of insfusion: build it from its own repository and pass its executable.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def _timed(cmd: list[str], what: str) -> dict[str, float]:
+    """Wall, user and system seconds of one whole process; its failure stops the benchmark."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    done = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if done.returncode != 0:
+        sys.exit(f"{what} failed (exit {done.returncode}): {' '.join(cmd)}\n{done.stderr[-2000:]}")
+    return {"wall_s": wall, "user_s": after.ru_utime - before.ru_utime, "sys_s": after.ru_stime - before.ru_stime}
+
+
+def _accuracy(traj, truth) -> dict[str, float]:
+    from insfusion.evaluation.errors import nav_errors
+    from insfusion.evaluation.metrics import metrics_from_errors
+    rows = metrics_from_errors(nav_errors(traj, truth, with_phi=False))
+    return {key: row["rms"] for key, row in rows.items()}
+
+
+def _case(kfgins: str, duration_s: float, rate_hz: float, runs: int, tmp: Path) -> dict:
+    import insfusion
+    from insfusion.config import Config
+    from insfusion.dataset import read_trajectory
+    from insfusion.io._common import utc_to_gps
+    from insfusion.io.kfgins import read_nav_trajectory, write_kfgins
+
+    config = Config.preset("paper")
+    config = config.replace(imu=dataclasses.replace(config.imu, rate_hz=rate_hz))
+    ds = insfusion.simulate(config, mode="urban", seed=1, duration_s=duration_s)
+    folder = tmp / f"{duration_s:g}s_{rate_hz:g}hz"
+    files = write_kfgins(ds, folder, sensors=config, std_ned_m_default=(1.0, 1.0, 2.0))
+    ours_out = folder / "insfusion"
+    ours = [sys.executable, "-m", "insfusion", "run", str(files["config"]), "--out", str(ours_out)]
+    theirs = [kfgins, str(files["config"])]
+    pairs = [(_timed(ours, "insfusion run"), _timed(theirs, "KF-GINS")) for _ in range(runs)]
+
+    def median(side: int, key: str) -> float:
+        return statistics.median(p[side][key] for p in pairs)
+
+    t0_sow = utc_to_gps(ds.start_time_utc)[1]
+    theirs_traj = read_nav_trajectory(folder / "KF_GINS_Navresult.nav", t0_sow)[0]
+    return {"duration_s": duration_s, "imu_rate_hz": rate_hz, "epochs": int(ds.imu.t_s.size), "runs": runs,
+            "insfusion": {k: median(0, k) for k in ("wall_s", "user_s", "sys_s")},
+            "kfgins": {k: median(1, k) for k in ("wall_s", "user_s", "sys_s")},
+            "speedup_wall": statistics.median(p[1]["wall_s"] / p[0]["wall_s"] for p in pairs),
+            "accuracy_rms": {"insfusion": _accuracy(read_trajectory(ours_out / "solution.csv"), ds.truth),
+                             "kfgins": _accuracy(theirs_traj, ds.truth)}}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--kfgins", required=True, help="the KF-GINS executable")
+    parser.add_argument("--runs", type=int, default=3, help="pairs of runs per case (default 3)")
+    parser.add_argument("--cases", default="1800:100,3600:200",
+                        help="duration_s:imu_rate_hz, comma separated (default 1800:100,3600:200)")
+    parser.add_argument("--json", help="also write the figures to this file")
+    args = parser.parse_args(argv)
+    if not Path(args.kfgins).is_file():
+        parser.error(f"--kfgins {args.kfgins}: no such file (the KF-GINS executable)")
+    try:
+        cases = [tuple(float(v) for v in c.split(":")) for c in args.cases.split(",")]
+        if any(len(c) != 2 or min(c) <= 0 for c in cases):
+            raise ValueError
+    except ValueError:
+        parser.error(f"--cases {args.cases}: expected duration_s:imu_rate_hz pairs of positive numbers, "
+                     "e.g. 1800:100,3600:200")
+    with tempfile.TemporaryDirectory() as tmp:
+        results = [_case(args.kfgins, d, r, args.runs, Path(tmp)) for d, r in cases]
+    for c in results:
+        ours, theirs = c["insfusion"], c["kfgins"]
+        print(f"{c['duration_s']:g} s at {c['imu_rate_hz']:g} Hz ({c['epochs']} epochs), median of {c['runs']} pairs:")
+        for name, t in (("insfusion run", ours), ("KF-GINS", theirs)):
+            print(f"  {name:14s} {t['wall_s']:7.2f} s wall  {t['user_s']:7.2f} s user  {t['sys_s']:6.2f} s sys"
+                  f"  ({c['epochs'] / t['wall_s']:,.0f} epochs/s)")
+        print(f"  insfusion is {c['speedup_wall']:.2f}x as fast (median of the pairs' ratios)")
+        for name in ("insfusion", "kfgins"):
+            acc = c["accuracy_rms"][name]
+            print(f"  accuracy RMS, {name:9s}: horizontal {acc['horizontal_position_m']:.2f} m, vertical "
+                  f"{acc['vertical_position_m']:.2f} m, velocity {acc['velocity_m_s']:.3f} m/s, roll/pitch "
+                  f"{acc['roll_pitch_deg']:.3f} deg, heading {acc['heading_deg']:.3f} deg")
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
