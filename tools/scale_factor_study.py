@@ -3,7 +3,7 @@
 states ([filter] scale_factor_states) reach KF-GINS's 21-state accuracy on MEMS data with
 scale-factor errors, read from KF-GINS files?
 
-    python tools/scale_factor_study.py [--runs 3] [--hours 1] [--jobs 1] [--json FILE]
+    python tools/scale_factor_study.py [--runs 3] [--hours 1] [--jobs 1] [--kfgins PATH] [--json FILE]
 
 Data (per run, seed 1 + run): our simulator (insfusion.sim) on a drive of its own (drive_segments:
 a 30 s standstill, then TURNS_PER_H turns of 45-180 deg at 1.5-4 m/s^2 lateral and
@@ -41,6 +41,11 @@ in brackets. Scale factors: the estimate and its 1-sigma at the end of the run w
 against the simulated ones, and the time-mean of (error / sigma)^2 after the skip (1 for an
 honest sigma).
 
+KF-GINS itself (--kfgins PATH, its executable): run on the same files, the full GNSS file and the
+outage file, with the configuration write_kfgins wrote; its navigation result and state 1-sigma
+give the same rows, in a column of their own that the table then compares with. Without it the
+table compares with the figures the issue quoted for KF-GINS (KFGINS_21).
+
 Smoke mode (what tests/tools/test_scale_factor_study.py runs):
     python tools/scale_factor_study.py --runs 1 --hours 0.1 --skip 60 --outage-every 120
 """
@@ -50,11 +55,14 @@ import argparse
 import dataclasses
 import json
 import math
+import re
+import subprocess
 import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -63,7 +71,8 @@ from insfusion import Config
 from insfusion.evaluation.errors import nav_errors
 from insfusion.io import load
 from insfusion.io._common import utc_to_gps
-from insfusion.io.kfgins import read_kfgins, write_gnss_file, write_kfgins
+from insfusion.io.kfgins import (read_kfgins, read_nav_trajectory, read_state_std, write_gnss_file,
+                                 write_kfgins)
 from insfusion.params import KIND_GNSS_POSITION, STATUS_RESET, STATUS_USED
 from insfusion.sim.route import accelerate, compile_route, cruise, stop, turn
 
@@ -265,18 +274,41 @@ def scale_recovery(sol, true_scale: dict, skip_s: float) -> dict:
     return out
 
 
+def run_kfgins(kfgins: str, yaml_path: Path, gnss_path: Path, folder: Path, t0_sow: float) -> SimpleNamespace:
+    """KF-GINS on the study's files with gnss_path as its GNSS file, its outputs into folder: its
+    navigation result and position 1-sigma as `trajectory` and `std_ned_m`, what accuracy() and
+    outage_drift() read of a solution."""
+    folder.mkdir(parents=True, exist_ok=True)
+    text = re.sub(r"^gnsspath: .*$", f'gnsspath: "{gnss_path.resolve()}"', yaml_path.read_text(), flags=re.M)
+    config = folder / "kf-gins.yaml"
+    config.write_text(re.sub(r"^outputpath: .*$", f'outputpath: "{folder.resolve()}"', text, flags=re.M))
+    done = subprocess.run([kfgins, str(config)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"KF-GINS failed (exit {done.returncode}) on {config}: {done.stderr[-1000:]}")
+    trajectory = read_nav_trajectory(folder / "KF_GINS_Navresult.nav", t0_sow)[0]
+    std = read_state_std(folder / "KF_GINS_STD.txt")
+    if std["sow"].size != trajectory.t_s.size:
+        raise RuntimeError(f"{folder}: {std['sow'].size} rows of state 1-sigma for {trajectory.t_s.size} epochs")
+    return SimpleNamespace(trajectory=trajectory, std_ned_m=std["std_position_ned_m"])
+
+
 def one_run(task) -> dict:
-    seed, duration_s, skip_s, outage, interval, keep = task
+    seed, duration_s, skip_s, outage, interval, keep, kfgins = task
     t0 = time.perf_counter()
     ds, true_scale, drive = make_dataset(seed, duration_s)
     windows = outage_windows(duration_s, outage[0], outage[1], max(skip_s, outage[0]))
+    result = {"seed": seed, "drive": drive, "outages": len(windows), "filters": {}}
     with tempfile.TemporaryDirectory(prefix="sf_study_") as tmp:
         folder = Path(keep) / f"seed{seed}" if keep else Path(tmp)
         yaml_path, outage_path = write_files(ds, folder, windows)
         full = load(yaml_path)
         cut = read_kfgins(config=yaml_path, gnss=outage_path)
+        if kfgins:
+            t0_sow = utc_to_gps(ds.start_time_utc)[1]
+            theirs = run_kfgins(kfgins, yaml_path, yaml_path.parent / "GNSS.txt", folder / "kfgins", t0_sow)
+            theirs_cut = run_kfgins(kfgins, yaml_path, outage_path, folder / "kfgins_outage", t0_sow)
+            result["kfgins"] = {**accuracy(theirs, full.truth, skip_s), **outage_drift(theirs_cut, full.truth, windows)}
     configs = run_configs(full, interval)
-    result = {"seed": seed, "drive": drive, "outages": len(windows), "filters": {}}
     for name, config in configs.items():
         sol = insfusion.run(full, config)
         sol_cut = insfusion.run(cut, config)
@@ -292,10 +324,11 @@ def one_run(task) -> dict:
 
 def study(runs: int = 3, hours: float = 1.0, skip_s: float = 300.0, outage_every_s: float = 300.0,
           outage_s: float = 60.0, jobs: int = 1, covariance_interval_s: float | None = None,
-          keep: str | None = None, first_seed: int = 1) -> list[dict]:
-    """One result per run (seeds first_seed, first_seed + 1, ...)."""
-    tasks = [(first_seed + r, 3600.0 * hours, skip_s, (outage_every_s, outage_s), covariance_interval_s, keep)
-             for r in range(runs)]
+          keep: str | None = None, first_seed: int = 1, kfgins: str | None = None) -> list[dict]:
+    """One result per run (seeds first_seed, first_seed + 1, ...); with kfgins (its executable),
+    KF-GINS's rows too."""
+    tasks = [(first_seed + r, 3600.0 * hours, skip_s, (outage_every_s, outage_s), covariance_interval_s, keep,
+              kfgins) for r in range(runs)]
     if jobs > 1 and runs > 1:
         with ProcessPoolExecutor(jobs) as pool:
             return list(pool.map(one_run, tasks))
@@ -303,13 +336,14 @@ def study(runs: int = 3, hours: float = 1.0, skip_s: float = 300.0, outage_every
 
 
 def summary(results: list[dict]) -> dict:
-    """{filter: {row: (mean, median)}} over the runs."""
-    out = {}
-    for name in FILTERS:
-        out[name] = {}
-        for row in ROWS:
-            v = [r["filters"][name][row] for r in results]
-            out[name][row] = (float(np.mean(v)), float(np.median(v)))
+    """{filter: {row: (mean, median)}} over the runs; "kfgins" too when KF-GINS ran on every run."""
+    def rows(of) -> dict:
+        return {row: (float(np.mean([of(r)[row] for r in results])), float(np.median([of(r)[row] for r in results])))
+                for row in ROWS}
+
+    out = {name: rows(lambda r, name=name: r["filters"][name]) for name in FILTERS}
+    if all("kfgins" in r for r in results):
+        out["kfgins"] = rows(lambda r: r["kfgins"])
     return out
 
 
@@ -318,19 +352,21 @@ def table(results: list[dict]) -> str:
     takes it) against KF-GINS's 21 states, and the gain of the scale states over the 15 without
     the gate beside KF-GINS's own (its scale states pinned -> free)."""
     s = summary(results)
-    lines = ["| metric | KF-GINS 21-state | KF-GINS pinned (issue's insfusion 15) | "
-             + " | ".join(FILTER_LABELS[n] for n in FILTERS)
+    measured = "kfgins" in s       # KF-GINS run on these files: the ratios are to it, else to the issue's figures
+    names = list(FILTERS) + (["kfgins"] if measured else [])
+    lines = ["| metric | KF-GINS 21-state (the issue's figures) | KF-GINS pinned (issue's insfusion 15) | "
+             + " | ".join(FILTER_LABELS[n] if n in FILTERS else "KF-GINS 21 states, run on these files" for n in names)
              + " | ratio to KF-GINS | within 15 %? | gain 15 no gate -> scale (KF-GINS pinned -> 21) |",
-             "|---|---|---|" + "---|" * len(FILTERS) + "---|---|---|"]
+             "|---|---|---|" + "---|" * len(names) + "---|---|---|"]
     for row, label in ROWS.items():
-        cells = [f"{s[n][row][0]:.3g} ({s[n][row][1]:.3g})" for n in FILTERS]
+        cells = [f"{s[n][row][0]:.3g} ({s[n][row][1]:.3g})" for n in names]
         msf = s["sf"][row][0]
-        ref = KFGINS_21.get(row)
+        ref = s["kfgins"][row][0] if measured and row != "outage_end_nees" else KFGINS_21.get(row)
         ratio = f"{msf / ref:.2f}" if ref else "-"
         within = ("yes" if abs(msf / ref - 1.0) <= TOLERANCE else ("better" if msf < ref else "no")) if ref else "-"
-        ref_gain = f" ({KFGINS_PINNED[row] / ref:.2f})" if ref else ""
+        ref_gain = f" ({KFGINS_PINNED[row] / KFGINS_21[row]:.2f})" if row in KFGINS_21 else ""
         gain = f"{s['15_nogate'][row][0] / msf:.2f}{ref_gain}" if row != "outage_end_nees" else "-"
-        lines.append(f"| {label} | {ref if ref else '-'} | {KFGINS_PINNED.get(row, '-')} | " + " | ".join(cells)
+        lines.append(f"| {label} | {KFGINS_21.get(row, '-')} | {KFGINS_PINNED.get(row, '-')} | " + " | ".join(cells)
                      + f" | {ratio} | {within} | {gain} |")
     return "\n".join(lines)
 
@@ -367,11 +403,14 @@ def main(argv=None) -> int:
     ap.add_argument("--covariance-interval", type=float, default=None,
                     help="[filter] covariance_interval_s (default: the preset's, as insfusion run)")
     ap.add_argument("--keep", default=None, help="write the KF-GINS files into this folder (one per seed) and keep them")
+    ap.add_argument("--kfgins", default=None, help="KF-GINS's executable: run it on the same files too")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
+    if args.kfgins and not Path(args.kfgins).is_file():
+        ap.error(f"--kfgins {args.kfgins}: no such file (the KF-GINS executable)")
     t0 = time.perf_counter()
     results = study(args.runs, args.hours, args.skip, args.outage_every, args.outage, args.jobs,
-                    args.covariance_interval, args.keep)
+                    args.covariance_interval, args.keep, kfgins=args.kfgins)
     r0 = results[0]
     d = r0["drive"]
     print(f"{len(results)} runs of {args.hours:g} h at {RATE_HZ:g} Hz, {time.perf_counter() - t0:.0f} s; "
@@ -390,6 +429,8 @@ def main(argv=None) -> int:
         print("    GNSS position fixes rejected (reset), without / with outages: " + " / ".join(
             f"{f[n]['gnss']['rejected']} ({f[n]['gnss']['reset']}), {f[n]['gnss_outage_run']['rejected']} "
             f"({f[n]['gnss_outage_run']['reset']})" for n in FILTERS))
+        if "kfgins" in r:
+            print("    KF-GINS run on these files: " + "; ".join(f"{k} {r['kfgins'][k]:.3g}" for k in ROWS))
     print()
     print("scale factors at the end of the run without outages:")
     print(scale_report(results))

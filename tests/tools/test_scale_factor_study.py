@@ -6,6 +6,7 @@ same files. The hour-long study is in the README ("Scale factors against KF-GINS
 from __future__ import annotations
 
 import importlib.util
+import math
 from pathlib import Path
 
 import numpy as np
@@ -22,9 +23,10 @@ def _tool():
 
 
 @pytest.fixture(scope="module")
-def smoke():
+def smoke(kfgins_stand_in):
     study = _tool()
-    result = study.study(runs=1, hours=0.1, skip_s=60.0, outage_every_s=120.0, outage_s=60.0)[0]
+    result = study.study(runs=1, hours=0.1, skip_s=60.0, outage_every_s=120.0, outage_s=60.0,
+                         kfgins=str(kfgins_stand_in.path))[0]
     return study, result
 
 
@@ -66,3 +68,18 @@ def test_15_states_with_the_gate_recover_instead_of_locking_out(smoke):
     assert f15["gnss"]["reset"] <= 2 and f15["gnss"]["rejected"] < 20, f15["gnss"]
     assert f15["velocity_3d_m_s"] < 1.5 * f15_open["velocity_3d_m_s"], (f15["velocity_3d_m_s"], f15_open["velocity_3d_m_s"])
     assert f15["outage_rms_m"] < 1.5 * f15_open["outage_rms_m"]
+
+
+def test_kfgins_rows_come_from_its_own_outputs_at_its_epochs(smoke, kfgins_stand_in):
+    """KF-GINS run on the same files (here the stand-in of conftest.py: the truth moved 1 m north,
+    0.5 m of position 1-sigma per axis): its rows are read from its navigation result and state
+    1-sigma, and the table compares with them instead of the issue's figures."""
+    study, r = smoke
+    k = r["kfgins"]
+    assert k["heading_deg"] < 1e-6 and k["roll_pitch_deg"] < 1e-6 and k["velocity_3d_m_s"] < 1e-9
+    assert math.isclose(k["outage_rms_m"], kfgins_stand_in.north_m, rel_tol=1e-3)
+    horizontal_sigma = math.hypot(kfgins_stand_in.position_sigma_m, kfgins_stand_in.position_sigma_m)
+    assert math.isclose(k["outage_end_nees"], (kfgins_stand_in.north_m / horizontal_sigma) ** 2, rel_tol=1e-3)
+    row = next(line for line in study.table([r]).splitlines() if line.startswith("| horizontal RMS over the 60 s"))
+    ours = r["filters"]["sf"]["outage_rms_m"]
+    assert f"| {ours / k['outage_rms_m']:.2f} |" in row     # the ratio is to the KF-GINS run here
