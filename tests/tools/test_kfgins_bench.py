@@ -3,27 +3,18 @@ result is the truth moved 1 m north: the benchmark must run both sides, time the
 stand-in's result back at the right epochs, where its horizontal RMS is then 1 m exactly."""
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import sys
-from pathlib import Path
 
 import numpy as np
-
-TOOL = Path(__file__).resolve().parents[2] / "tools" / "kfgins_bench.py"
-
-
-def _tool():
-    spec = importlib.util.spec_from_file_location("kfgins_bench", TOOL)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+import pytest
 
 
-def test_both_sides_timed_and_the_peer_read_at_its_epochs(tmp_path, capsys, kfgins_stand_in):
+def test_both_sides_timed_and_the_peer_read_at_its_epochs(tool, tmp_path, capsys, kfgins_stand_in):
     out = tmp_path / "bench.json"
-    assert _tool().main(["--kfgins", str(kfgins_stand_in.path), "--runs", "2", "--cases", "120:100", "--json", str(out)]) == 0
+    args = ["--kfgins", str(kfgins_stand_in.path), "--runs", "2", "--cases", "120:100", "--json", str(out)]
+    assert tool("kfgins_bench").main(args) == 0
     (case,) = json.loads(out.read_text())
     assert case["epochs"] == 12001 and case["runs"] == 2
     for side in ("insfusion", "kfgins"):
@@ -36,13 +27,10 @@ def test_both_sides_timed_and_the_peer_read_at_its_epochs(tmp_path, capsys, kfgi
     assert "as fast (median of the pairs' ratios)" in capsys.readouterr().out
 
 
-def test_cases_are_checked(capsys):
-    tool = _tool()
+def test_cases_are_checked(tool, capsys):
+    bench = tool("kfgins_bench")
     for bad in ("1800", "1800:0", "a:b"):
-        try:
-            tool.main(["--kfgins", sys.executable, "--cases", bad])
-        except SystemExit as exc:
-            assert exc.code == 2
-        else:
-            raise AssertionError(f"--cases {bad} accepted")
+        with pytest.raises(SystemExit) as exc:
+            bench.main(["--kfgins", sys.executable, "--cases", bad])
+        assert exc.value.code == 2, bad
     assert "expected duration_s:imu_rate_hz pairs" in capsys.readouterr().err

@@ -5,26 +5,15 @@ gravity) to within their 1-sigma, and must improve attitude and velocity over th
 same files. The hour-long study is in the README ("Scale factors against KF-GINS")."""
 from __future__ import annotations
 
-import importlib.util
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-TOOL = Path(__file__).resolve().parents[2] / "tools" / "scale_factor_study.py"
-
-
-def _tool():
-    spec = importlib.util.spec_from_file_location("scale_factor_study", TOOL)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
 
 @pytest.fixture(scope="module")
-def smoke(kfgins_stand_in):
-    study = _tool()
+def smoke(tool, kfgins_stand_in):
+    study = tool("scale_factor_study")
     result = study.study(runs=1, hours=0.1, skip_s=60.0, outage_every_s=120.0, outage_s=60.0,
                          kfgins=str(kfgins_stand_in.path))[0]
     return study, result
