@@ -186,11 +186,11 @@ def read_csv_columns(path: Path, required: list[str], optional: list[str] = ()) 
     Errors name the file, the line and the column. Empty cells (and nan) read as NaN only in
     optional columns; required columns must hold finite numbers, and no column an infinity."""
     expected = f"a CSV of numbers with a header line {', '.join(required)}"
-    data = read_bytes(path, DatasetError)   # decoded whole only for the line reader below
-    if not data.strip():
+    raw = read_bytes(path, DatasetError)   # decoded whole only for the line reader below
+    if not raw.strip():
         raise DatasetError(f"{path}: empty file, expected a header line with columns "
                            f"{', '.join(required)}")
-    first_line = decode_text(path, data.partition(b"\n")[0], DatasetError, expected)
+    first_line = decode_text(path, raw.partition(b"\n")[0], DatasetError, expected)
     header = [c.strip() for c in first_line.rstrip("\r").split(",")]
     missing = [c for c in required if c not in header]
     if missing:
@@ -198,11 +198,11 @@ def read_csv_columns(path: Path, required: list[str], optional: list[str] = ()) 
                            f"the header has {', '.join(header)}")
     wanted = list(required) + [c for c in optional if c in header]
     index = [header.index(c) for c in wanted]
-    fast = read_numbers(data, len(header))
+    fast = read_numbers(raw, len(header))
     if (fast is not None and np.all(np.isfinite(fast[:, [header.index(c) for c in required]]))
             and not np.any(np.isinf(fast[:, index]))):
         return {col: fast[:, k].copy() for col, k in zip(wanted, index)}
-    rows = decode_text(path, data, DatasetError, expected).splitlines()[1:]
+    rows = decode_text(path, raw, DatasetError, expected).splitlines()[1:]
     data = np.empty((len(rows), len(wanted)))
     for i, line in enumerate(rows):
         cells = line.split(",")
