@@ -7,8 +7,8 @@ position and velocity at 1 Hz.
 Prints, each the median of --runs runs (whole processes: of 3), for the preset's filter (paper:
 the default 21 states; paper15: the report's 15): (a) the C++ batch throughput (engine call only,
 inputs prepared once); (b) Python streaming, one call per sample (push_imu, push_mag, push_gnss),
-over the whole run, and its cost per call above the batch engine's; (c) the NumPy reference on
-the first --prefix-s seconds; (d) `insfusion simulate` and `insfusion run` of the 30-minute
+over the whole run, and its cost per call above the batch engine's (each run paired with a batch
+run just before it); (c) the NumPy reference on the first --prefix-s seconds; (d) `insfusion simulate` and `insfusion run` of the 30-minute
 dataset folder as whole processes; (e) Monte Carlo throughput (`run_study`: simulate, filter,
 evaluate) on all cores; (f) the peak resident memory of this process. The machine is described
 in the output. Uses the installed package.
@@ -55,18 +55,22 @@ def _machine() -> str:
     return f"{model}, {os.cpu_count()} cores, {platform.system()} {platform.machine()}, Python {platform.python_version()}"
 
 
-def _python_streaming_epochs_per_s(config, ds, k: int, runs: int) -> float:
-    """(b): the streaming Navigator fed sample by sample over the first k IMU samples, as a user's
-    loop would; the samples are sliced into rows first (a driver hands them over one by one)."""
-    inputs = prepare(ds, config)
+def _python_streaming(config, ds, inputs, runs: int) -> tuple[float, float]:
+    """(b): the streaming Navigator fed sample by sample over the whole run, as a user's loop would;
+    the samples are sliced into rows first (a driver hands them over one by one). Returns the
+    epochs/s and the microseconds per call above the batch engine, each the median over the runs;
+    every run is paired with a batch run of the same inputs just before it, so that the machine's
+    drift in speed falls on both sides of the difference."""
+    k = inputs.imu.shape[0]
     init = inputs.init
     t_imu = ds.imu.t_s[:k].tolist()
     gyro = list(np.ascontiguousarray(ds.imu.gyro_rad_s[:k]))
     accel = list(np.ascontiguousarray(ds.imu.accel_m_s2[:k]))
     mag = [(r[0], np.ascontiguousarray(r[1:4]), np.ascontiguousarray(r[4:7])) for r in inputs.mag]
     gnss = [(r[0], r[1], r[2], r[3], r[4:7].copy(), r[7:10].copy(), r[10]) for r in inputs.gnss]
-    rates = []
+    rates, overhead_us = [], []
     for _ in range(runs):
+        batch_s = _time_engine(inputs, "cpp", 1)[0]
         nav = insfusion.Navigator(config, t0_s=t_imu[0], lat_rad=init.lat_rad, lon_rad=init.lon_rad,
                                   height_m=init.height_m, euler_rad=ds.truth.euler_rad[0],
                                   vel_ned_m_s=ds.truth.vel_ned_m_s[0], lever_arm_b_m=ds.lever_arm_b_m,
@@ -83,8 +87,11 @@ def _python_streaming_epochs_per_s(config, ds, k: int, runs: int) -> float:
                 nav.push_mag(mag[im][0], mag[im][1], model_n_T=mag[im][2])
                 im += 1
             nav.push_imu(t, gyro[i], accel[i])
-        rates.append((k - 1) / (time.perf_counter() - t0))
-    return statistics.median(rates)
+        streaming_s = time.perf_counter() - t0
+        rates.append((k - 1) / streaming_s)
+        # per call: one IMU and one magnetometer call an epoch
+        overhead_us.append((streaming_s / (k - 1) - batch_s / k) / 2 * 1e6)
+    return statistics.median(rates), statistics.median(overhead_us)
 
 
 def _whole_process_s(cmd: list[str], runs: int) -> float:
@@ -149,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     short.gnss = inputs.gnss[inputs.gnss[:, 0] <= inputs.imu[k - 1, 0]]
     short.mag = inputs.mag[inputs.mag[:, 0] <= inputs.imu[k - 1, 0]]
     ref_times = _time_engine(short, "reference", max(1, min(args.runs, 3)))
-    streaming = _python_streaming_epochs_per_s(config, ds, n, max(1, min(args.runs, 3)))
+    streaming, overhead_us = _python_streaming(config, ds, inputs, max(1, min(args.runs, 3)))
     with tempfile.TemporaryDirectory() as tmp:
         cli = [sys.executable, "-m", "insfusion"]
         folder = str(Path(tmp) / "ds")
@@ -169,8 +176,7 @@ def main(argv: list[str] | None = None) -> int:
         "cpp_batch_epochs_per_s": n / statistics.median(cpp_times),
         "cpp_batch_seconds_median": statistics.median(cpp_times),
         "python_streaming_epochs_per_s": streaming,
-        # above the batch engine's time per epoch, per call (one IMU and one magnetometer call an epoch)
-        "python_streaming_overhead_us_per_call": (1.0 / streaming - statistics.median(cpp_times) / n) / 2 * 1e6,
+        "python_streaming_overhead_us_per_call": overhead_us,
         "numpy_reference_epochs_per_s": k / statistics.median(ref_times),
         "numpy_reference_epochs": k,
         "cli_simulate_30min_s": simulate_s,
