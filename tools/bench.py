@@ -8,10 +8,10 @@ Prints, each the median of --runs runs (whole processes: of 3), for the preset's
 the default 21 states; paper15: the report's 15): (a) the C++ batch throughput (engine call only,
 inputs prepared once); (b) Python streaming, one call per sample (push_imu, push_mag, push_gnss),
 over the whole run, and its cost per call above the batch engine's (each run paired with a batch
-run just before it); (c) the NumPy reference on the first --prefix-s seconds; (d) `insfusion simulate` and `insfusion run` of the 30-minute
-dataset folder as whole processes; (e) Monte Carlo throughput (`run_study`: simulate, filter,
-evaluate) on all cores; (f) the peak resident memory of this process. The machine is described
-in the output. Uses the installed package.
+run just before it); (c) the NumPy reference on the first --prefix-s seconds; (d) `insfusion
+simulate` and `insfusion run` of the 30-minute dataset folder as whole processes; (e) Monte Carlo
+throughput (`run_study`: simulate, filter, evaluate) on all cores; (f) the peak resident memory
+of this process. The machine is described in the output. Uses the installed package.
 """
 from __future__ import annotations
 
