@@ -71,16 +71,15 @@ def cmd_run(args) -> int:
         solution, smoothed = run(ds, config, engine=args.engine, smooth=True)
     else:
         solution, smoothed = run(ds, config, engine=args.engine), None
-    path = solution.write(args.out)
-    if smoothed is not None:
-        path = f"{path} and {smoothed.write_table(Path(args.out) / 'smoothed.csv')}"
     # summary.txt: what was read (rates, gaps, conversions and drops: the reader's notes), then
     # how the run started and what the filter used and rejected
     run_lines = ([config_note] if config_note else []) + solution.notes[len(ds.notes):]
     forced = [n for n in ds.notes if n.startswith("WARNING (--force)")]
     summary = forced + ([""] if forced else []) + [describe(ds), "", f"run (engine {args.engine}, configuration {config.name}):"]
     summary += [f"  - {line}" for line in run_lines]
-    (Path(args.out) / "summary.txt").write_text("\n".join(summary) + "\n", encoding="utf-8")
+    path = solution.write(args.out, summary=summary)
+    if smoothed is not None:
+        path = f"{path} and {smoothed.write_table(Path(args.out) / 'smoothed.csv')}"
     if args.report:
         from .evaluation.run_report import write_run_report
         print(f"wrote {write_run_report(solution, ds, args.report, chr(10).join(summary))}")

@@ -127,9 +127,11 @@ class Solution:
         path.parent.mkdir(parents=True, exist_ok=True)
         return write_numbers(path, self.columns(), self.table())
 
-    def write(self, folder: str | Path) -> Path:
+    def write(self, folder: str | Path, summary: list[str] | None = None) -> Path:
         """Write solution.csv, innovations.csv and summary.txt into folder; the innovations on a
-        second thread while solution.csv is written (polars formats without the GIL)."""
+        second thread while solution.csv is written (polars formats without the GIL). summary.txt
+        holds the lines of `summary`, by default the notes; written once, since truncating a file
+        just written can wait for the file system's journal (45-95 ms here after a large solution.csv)."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         inn = self.innovations
@@ -138,7 +140,8 @@ class Solution:
                                         [inn[:, 0], inn[:, 1:3].astype(np.int64), inn[:, 3:]])
             self.write_table(folder / "solution.csv")
             innovations.result()   # its error, raised here
-        (folder / "summary.txt").write_text("\n".join(self.notes) + "\n", encoding="utf-8")
+        (folder / "summary.txt").write_text("\n".join(self.notes if summary is None else summary) + "\n",
+                                            encoding="utf-8")
         return folder / "solution.csv"
 
 
