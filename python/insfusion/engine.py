@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .config import Config
-from .dataset import Dataset, DatasetError
+from .dataset import Dataset
 from .dataset_checks import check_dataset
 from .gnss_noise import consider_unestimated_errors, gnss_array, unestimated_gnss_position_variance
 from .imu_noise import with_measured_noise
@@ -54,11 +54,23 @@ def state_blocks(params: FilterParams, engine: str = "cpp") -> dict[str, int]:
     raise ValueError(f"unknown engine '{engine}'; expected one of {', '.join(ENGINES)}")
 
 
+def _checked(ds: Dataset) -> tuple[Dataset, str | None]:
+    """The dataset without repeated IMU samples, and the note on them; a DatasetError unless it
+    passes the checks (dataset_checks.py)."""
+    ds, repeat_note = without_repeated_imu_samples(ds)
+    check_dataset(ds)
+    return ds, repeat_note
+
+
 def prepare(ds: Dataset, config: Config, engine: str = "cpp", describe: bool = True) -> EngineInputs:
     """The engine's inputs and the notes on how they were made; describe=False leaves out what
     only the notes use (the IMU noise measured on the data, unless the filter takes it from there)."""
-    ds, repeat_note = without_repeated_imu_samples(ds)
-    check_dataset(ds)
+    return _prepare_checked(*_checked(ds), config, engine, describe)
+
+
+def _prepare_checked(ds: Dataset, repeat_note: str | None, config: Config, engine: str,
+                     describe: bool) -> EngineInputs:
+    """prepare() of a dataset that _checked() returned."""
     imu = ds.imu
     config, noise_notes = with_measured_noise(config, ds, describe)
     params = config.filter_params(ds.lever_arm_b_m)
@@ -99,17 +111,6 @@ def run_engine(inputs: EngineInputs, engine: str = "cpp", smooth: bool = False) 
     return out
 
 
-def _measured_noise_notes(ds: Dataset, config: Config) -> list[str]:
-    """What prepare(describe=True) notes of the IMU noise measured on the data (imu_noise.py);
-    nothing for a dataset that prepare will refuse (its error is prepare's to raise)."""
-    ds = without_repeated_imu_samples(ds)[0]
-    try:
-        check_dataset(ds)
-    except DatasetError:
-        return []
-    return with_measured_noise(config, ds)[1]
-
-
 def run(ds: Dataset, config: Config | None = None, engine: str = "cpp", smooth: bool = False,
         describe: bool = True):
     """Run the navigator on a dataset; returns the Solution (states, 1-sigma, biases, innovations),
@@ -123,13 +124,14 @@ def run(ds: Dataset, config: Config | None = None, engine: str = "cpp", smooth: 
         interval_note = [f"smoothing: the covariance propagated at every IMU step ([filter] covariance_interval_s = "
                          f"{config.filter.covariance_interval_s:g} applies to runs without the smoother)"]
         config = config.replace(filter=replace(config.filter, covariance_interval_s=0.0))
+    checked, repeat_note = _checked(ds)   # refused here, before anything is measured beside the engine
     with ThreadPoolExecutor(max_workers=1) as beside:
         # The IMU noise measured only for the notes (imu_noise.py) is taken on a second thread while
         # the engine runs (run_engine releases the GIL); the filter that takes its noise from the
         # data (white_noise_from_data) needs it first, and prepare measures it.
-        measured = (beside.submit(_measured_noise_notes, ds, config)
+        measured = (beside.submit(lambda: with_measured_noise(config, checked)[1])
                     if describe and not config.imu.white_noise_from_data else None)
-        inputs = prepare(ds, config, engine, describe and measured is None)
+        inputs = _prepare_checked(checked, repeat_note, config, engine, describe and measured is None)
         inputs.notes.extend(interval_note)
         out = run_engine(inputs, engine, smooth)
         if measured is not None:

@@ -106,15 +106,20 @@ def test_describe_false_gives_the_same_solution_without_the_noise_notes(from_dat
     assert described.notes[len(ds.notes):len(ds.notes) + len(prepared)] == prepared
 
 
-def test_a_dataset_prepare_refuses_is_not_measured_beside_the_engine():
+def test_a_dataset_prepare_refuses_is_not_measured_beside_the_engine(monkeypatch):
     """run() measures the notes' noise on a second thread; on data that prepare refuses, that thread
     measures nothing and the error is prepare's."""
+    from insfusion import engine
     from insfusion.dataset import DatasetError
-    from insfusion.engine import _measured_noise_notes, run
+    measured = []
+    real = engine.with_measured_noise
+    monkeypatch.setattr(engine, "with_measured_noise", lambda *a, **k: measured.append(a) or real(*a, **k))
     config = insfusion.Config.preset("paper")
     ds = insfusion.simulate(config, mode="urban", seed=3, duration_s=30.0)
-    assert any("white noise measured" in n for n in _measured_noise_notes(ds, config))
+    assert any("white noise measured" in n for n in engine.run(ds, config).notes)
+    assert measured
+    measured.clear()
     ds.imu.gyro_rad_s[100, 0] = np.nan
-    assert _measured_noise_notes(ds, config) == []
     with pytest.raises(DatasetError, match="sample 100 is not finite"):
-        run(ds, config)
+        engine.run(ds, config)
+    assert measured == []
