@@ -2,13 +2,16 @@
 sensors in which the true field departs from the filter's model, for the report's 15-state filter
 (preset paper15) and the default (hard-iron and field-error states, auto fusion), on the same data.
 
-    python tools/mag_study.py [--runs 10] [--modes urban highway ...] [--jobs 2] [--json FILE]
+    python tools/mag_study.py [--runs 10] [--modes urban highway ...] [--cases exact drawn ...]
+                              [--filters default ...] [--set SECTION.KEY=VALUE ...] [--jobs 2] [--json FILE]
 
 Cases (the simulator's [mag] settings, docs/simulator.md):
   exact         the simulated field is the model's (what the report assumed)
   drawn         the field differs from the model by a draw from WMM2025's published uncertainty
   vertical_0.3  a fixed 0.3 uT offset, down (about 2 sigma of the model's vertical error)
   hard_5        a 5 uT hard iron (3, -3.5, 2) uT, not calibrated
+  residual_1    a 1 uT hard iron (0.6, -0.6, 0.5) uT on samples said to be calibrated: what a
+                calibration leaves ([mag] calibrated_bias_sigma_uT)
   soft_3        that hard iron plus 3 % soft iron, not calibrated
   soft_3_cal    the same, calibrated first by insfusion magcal on the run's own log (the attitude fit:
                 the log has GNSS; left as it is
@@ -24,6 +27,9 @@ for the disturbance, how far roll/pitch moved from the same run without it, in t
 (median and worst run), beside the same for the run whose magnetometer drops those 30 s of
 samples (a perfect rejection: what losing the samples alone costs), and how soon the
 magnetometer steered the attitude again after it.
+--set SECTION.KEY=VALUE (a TOML value; repeatable) changes the default's configuration, not the
+simulator's nor the report's filter's: what each of the default's models costs or gains on the
+same data (README, "What the exact field costs").
 """
 from __future__ import annotations
 
@@ -34,6 +40,8 @@ import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+
+import tomllib
 
 import numpy as np
 
@@ -47,16 +55,31 @@ from insfusion.magcal import CalibrationError, apply_calibration, calibrate_data
 from insfusion.params import KIND_MAG, KIND_MAG_HEADING, STATUS_USED
 
 HARD_IRON_UT = (3.0, -3.5, 2.0)                        # |b| = 5.0 uT
+RESIDUAL_IRON_UT = (0.6, -0.6, 0.5)                    # |b| = 0.99 uT
 SOFT_IRON = {"soft_iron_scale": (1.03, 0.98, 1.01), "soft_iron_offdiag": (0.02, -0.01, 0.015)}
 DISTURBANCE_T = np.array([12e-6, -10e-6, 12e-6])        # |d| = 19.7 uT
 DISTURBANCE_S = (900.0, 930.0)
 SKIP_S = 300.0
-CASES = ("exact", "drawn", "vertical_0.3", "hard_5", "soft_3", "soft_3_cal", "disturbance")
+CASES = ("exact", "drawn", "vertical_0.3", "hard_5", "residual_1", "soft_3", "soft_3_cal", "disturbance")
 FILTERS = ("report_15_state", "default", "default_uncalibrated")
 
 
-def filter_config(name: str, base: Config) -> Config:
-    return report_filter(base) if name == "report_15_state" else base
+def filter_config(name: str, base: Config, settings: dict) -> Config:
+    """The configuration filter `name` runs with: the report's, or base with `settings` (nested
+    tables, as in a configuration file) over it."""
+    return report_filter(base) if name == "report_15_state" else Config.from_dict(settings, "--set", base=base)
+
+
+def parse_setting(text: str) -> dict:
+    """SECTION.KEY=VALUE as {section: {key: value}}, VALUE read as TOML (1e9, false, [1, 2, 3])."""
+    name, sep, value = text.partition("=")
+    section, dot, key = name.strip().partition(".")
+    if not (sep and dot and section and key):
+        raise ValueError(f"--set {text}: expected SECTION.KEY=VALUE, e.g. mag.bias_time_s=1e9")
+    try:
+        return {section: {key: tomllib.loads(f"v = {value}")["v"]}}
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"--set {text}: the value is not a TOML value ({e})") from None
 
 
 def as_filtered(name: str, ds):
@@ -75,6 +98,8 @@ def sim_config(case: str) -> Config:
         m = dataclasses.replace(m, field_error_nT=(0.0, 0.0, 300.0))
     elif case == "hard_5":
         m = dataclasses.replace(m, hard_iron_uT=HARD_IRON_UT)
+    elif case == "residual_1":
+        m = dataclasses.replace(m, hard_iron_uT=RESIDUAL_IRON_UT)
     elif case in ("soft_3", "soft_3_cal"):
         m = dataclasses.replace(m, hard_iron_uT=HARD_IRON_UT, **SOFT_IRON)
     return c.replace(mag=m)
@@ -97,6 +122,8 @@ def simulate(case: str, mode: str, seed: int):
     ds = insfusion.simulate(sim_config(case), mode=mode, seed=seed)
     if case == "disturbance":
         ds = disturbed(ds)
+    if case == "residual_1":   # the simulator calls iron uncalibrated; this is what calibration left
+        ds = dataclasses.replace(ds, mag=dataclasses.replace(ds.mag, calibrated=True))
     refused = False
     if case == "soft_3_cal":
         try:
@@ -128,13 +155,13 @@ def disturbance_effect(sol, clean_sol, dropped_sol) -> dict:
 
 
 def one(task):
-    case, mode, seed = task
+    case, mode, seed, filters, settings = task
     ds, refused = simulate(case, mode, seed)
     clean = simulate("exact", mode, seed)[0] if case == "disturbance" else None
     base = sim_config(case)
     out = {"calibration_refused": refused}
-    for name in FILTERS:
-        config = filter_config(name, base)
+    for name in filters:
+        config = filter_config(name, base, settings)
         sol = insfusion.run(as_filtered(name, ds), config)
         err = nav_errors(sol.trajectory, ds.truth)
         ne = nees(err, sol.cov_blocks)
@@ -153,11 +180,22 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", type=int, default=10)
     ap.add_argument("--modes", nargs="+", default=DEFAULT_MODES)
     ap.add_argument("--cases", nargs="+", default=list(CASES), choices=CASES)
+    ap.add_argument("--filters", nargs="+", default=list(FILTERS), choices=FILTERS)
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="a setting of the default's configuration (TOML value), e.g. mag.bias_time_s=1e9")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
-    tasks = [(case, mode, 1 + 1000 * m + r) for case in args.cases for m, mode in enumerate(args.modes)
-             for r in range(args.runs)]
+    settings: dict = {}
+    try:
+        for text in args.set:
+            for section, values in parse_setting(text).items():
+                settings.setdefault(section, {}).update(values)
+        filter_config("default", Config.preset("paper"), settings)   # refused here, not in a worker
+    except (ValueError, insfusion.ConfigError) as e:
+        ap.error(str(e))
+    tasks = [(case, mode, 1 + 1000 * m + r, args.filters, settings) for case in args.cases
+             for m, mode in enumerate(args.modes) for r in range(args.runs)]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(args.jobs) as pool:
         results = list(pool.map(one, tasks))
@@ -165,7 +203,7 @@ def main(argv=None) -> int:
     for case in args.cases:
         runs = [r for c, r in results if c == case]
         table[case] = {"calibration_refused": sum(r["calibration_refused"] for r in runs)}
-        for name in FILTERS:
+        for name in args.filters:
             row = {"all": rms_table(average_runs([r[name]["all"] for r in runs])),
                    "late": rms_table(average_runs([r[name]["late"] for r in runs])),
                    "nees": {k: float(np.mean([r[name]["nees"][k] for r in runs])) for k in runs[0][name]["nees"]}}
