@@ -81,6 +81,38 @@ def test_a_5_uT_hard_iron_is_learned_and_the_magnetometer_used():
     assert late_heading(sol) < 1.3 * late_heading(clean) + 0.02
 
 
+def _calibrated(ds):
+    """ds with its magnetometer said to be calibrated: the simulator calls any iron raw."""
+    return dataclasses.replace(ds, mag=dataclasses.replace(ds.mag, calibrated=True))
+
+
+def test_what_a_calibration_leaves_is_the_hard_iron_blocks_job():
+    """A 1 uT hard iron on samples said to be calibrated (the calibrated prior's 1-sigma): the
+    default's roll/pitch stay where the same seed puts them without it, within their 1-sigma;
+    without the hard-iron block, or in the report's filter, the residual goes into the tilt."""
+    seed = 5
+    residual = _calibrated(_simulate(seed, hard_iron_uT=(0.6, -0.6, 0.5)))
+    clean = _simulate(seed)
+    assert clean.mag.calibrated
+    no_block = Config.preset("paper")
+    no_block = no_block.replace(filter=dataclasses.replace(no_block.filter, mag_bias_states=False))
+
+    def late_roll_pitch_rms_deg(ds, config):
+        sol = insfusion.run(ds, config)
+        e = nav_errors(sol.trajectory, ds.truth)
+        k = e.t_s >= SKIP_S
+        return float(np.sqrt(np.mean(np.degrees(e.euler_rad[k, :2]) ** 2))), sol
+
+    default, sol = late_roll_pitch_rms_deg(residual, Config.preset("paper"))
+    default_clean, _ = late_roll_pitch_rms_deg(clean, Config.preset("paper"))
+    assert default < 1.3 * default_clean + 0.005, (default, default_clean)
+    b, sd = sol.block_estimates["mag_bias"][-1], sol.block_std["mag_bias"][-1]
+    assert np.all(np.abs(b[:2] - [0.6e-6, -0.6e-6]) < 3.0 * sd[:2])   # x, y turn with the car
+    # without the block (README, "What the exact field costs": 13x over 30 min), the report's 12x
+    assert late_roll_pitch_rms_deg(residual, no_block)[0] > 4.0 * default
+    assert late_roll_pitch_rms_deg(residual, Config.preset("paper15"))[0] > 4.0 * default
+
+
 def test_solution_csv_carries_the_optional_blocks_with_their_sigma(tmp_path):
     ds = _simulate(4, duration_s=60.0)
     sol = insfusion.run(ds, Config.preset("paper"))
