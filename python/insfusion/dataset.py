@@ -187,10 +187,11 @@ def read_csv_columns(path: Path, required: list[str], optional: list[str] = ()) 
     optional columns; required columns must hold finite numbers, and no column an infinity."""
     expected = f"a CSV of numbers with a header line {', '.join(required)}"
     raw = read_bytes(path, DatasetError)   # decoded whole only for the line reader below
-    if not raw.strip():
+    if not raw or raw.isspace():           # (neither copies the file, as strip or partition would)
         raise DatasetError(f"{path}: empty file, expected a header line with columns "
                            f"{', '.join(required)}")
-    first_line = decode_text(path, raw.partition(b"\n")[0], DatasetError, expected)
+    header_end = raw.find(b"\n")
+    first_line = decode_text(path, raw if header_end < 0 else raw[:header_end], DatasetError, expected)
     header = [c.strip() for c in first_line.rstrip("\r").split(",")]
     missing = [c for c in required if c not in header]
     if missing:

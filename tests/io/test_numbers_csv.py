@@ -53,6 +53,23 @@ def test_header_only_and_crlf(tmp_path):
     np.testing.assert_array_equal(read_csv_columns(path, ["a", "b"])["b"], [2.0, 4.0])
 
 
+@pytest.mark.parametrize("content", [b"", b"\n", b" \r\n\t\n"])
+def test_an_empty_or_blank_file_is_named(tmp_path, content):
+    path = tmp_path / "imu.csv"
+    path.write_bytes(content)
+    with pytest.raises(DatasetError, match=r"imu\.csv: empty file, expected a header line with columns a, b"):
+        read_csv_columns(path, ["a", "b"])
+
+
+def test_a_header_without_a_line_end_is_a_header(tmp_path):
+    path = tmp_path / "short.csv"
+    path.write_bytes(b"a,b")
+    assert {k: v.shape for k, v in read_csv_columns(path, ["a", "b"]).items()} == {"a": (0,), "b": (0,)}
+    path.write_bytes(b"a,c")
+    with pytest.raises(DatasetError, match="line 1: missing column.*b; the header has a, c"):
+        read_csv_columns(path, ["a", "b"])
+
+
 def test_an_empty_cell_leaves_the_fast_path_and_reads_as_nan_where_optional(tmp_path):
     path = tmp_path / "gaps.csv"
     path.write_text("t_s,a,b\n0,1,2\n1,,3\n", encoding="utf-8")
