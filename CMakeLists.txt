@@ -81,7 +81,7 @@ if(INSFUSION_BUILD_PYTHON)
   find_package(pybind11 CONFIG REQUIRED)
   pybind11_add_module(_core
     cpp/python/module.cpp cpp/python/convert.cpp cpp/python/bind_batch.cpp
-    cpp/python/bind_navigator.cpp cpp/python/bind_functions.cpp)
+    cpp/python/bind_navigator.cpp cpp/python/bind_sample_navigator.cpp cpp/python/bind_functions.cpp)
   target_link_libraries(_core PRIVATE insfusion)
   install(TARGETS _core DESTINATION insfusion)
 endif()

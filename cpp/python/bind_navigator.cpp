@@ -1,45 +1,14 @@
 // insfusion._core.Navigator: the streaming engine, one sample at a time, for the state layout the
-// parameters choose (one Python class over every layout).
+// parameters choose (one Python class over every layout); a refused sample raises ValueError.
 #include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 
 #include <cmath>
-#include <variant>
 
-#include "convert.hpp"
-#include "insfusion/delayed_fixes.hpp"
+#include "streaming_navigator.hpp"
 
 namespace insfusion::py_bind {
-
-namespace {
-
-using AnyNavigator =
-    std::variant<DelayedFixNavigator<StateLayout<false, false, false>>, DelayedFixNavigator<StateLayout<true, false, false>>,
-                 DelayedFixNavigator<StateLayout<false, true, false>>, DelayedFixNavigator<StateLayout<true, true, false>>,
-                 DelayedFixNavigator<StateLayout<false, false, true>>, DelayedFixNavigator<StateLayout<true, false, true>>,
-                 DelayedFixNavigator<StateLayout<false, true, true>>, DelayedFixNavigator<StateLayout<true, true, true>>>;
-
-/// The navigator (late GNSS fixes accepted up to its delay, §8d) and the layout it was made for.
-struct StreamingNavigator {
-  AnyNavigator engine;
-  LayoutFlags layout;
-
-  /// f(DelayedFixNavigator&): the pushes and what the delay buffer knows.
-  template <typename Fn>
-  decltype(auto) visit(Fn&& f) {
-    return std::visit(std::forward<Fn>(f), engine);
-  }
-  template <typename Fn>
-  decltype(auto) visit_buffer(Fn&& f) const {
-    return std::visit(std::forward<Fn>(f), engine);
-  }
-  /// f(const Navigator&): the state.
-  template <typename Fn>
-  decltype(auto) visit(Fn&& f) const {
-    return std::visit([&](const auto& buffer) -> decltype(auto) { return f(buffer.current()); }, engine);
-  }
-};
 
 StreamingNavigator make_navigator(const py::object& params_obj, const py::object& init_obj, double t0_s,
                                   double gnss_delay_s) {
@@ -51,6 +20,23 @@ StreamingNavigator make_navigator(const py::object& params_obj, const py::object
                               params.layout};
   });
 }
+
+GnssFix gnss_fix(double t_s, double lat_rad, double lon_rad, double height_m, const Vec3& std_ned_m,
+                 const py::object& vel_n_m_s, const py::object& std_vel_m_s) {
+  GnssFix f;
+  f.t_s = t_s;
+  f.lat_rad = lat_rad;
+  f.lon_rad = lon_rad;
+  f.height_m = height_m;
+  f.std_ned_m = std_ned_m;
+  if (!vel_n_m_s.is_none()) {
+    f.vel_n = vel_n_m_s.cast<Vec3>();
+    f.std_vel_m_s = std_vel_m_s.is_none() ? Vec3::Constant(NAN) : std_vel_m_s.cast<Vec3>();
+  }
+  return f;
+}
+
+namespace {
 
 py::array_t<double> records_to_py(const StreamingNavigator& n) {
   return n.visit_buffer([](const auto& nav) {
@@ -67,15 +53,6 @@ py::array_t<double> records_to_py(const StreamingNavigator& n) {
     }
     return out;
   });
-}
-
-/// Three numbers from a float64 array (a NumPy row: no copy) or any sequence (converted): the
-/// streaming hot path, a few times cheaper than Eigen's type caster.
-using Float64Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
-Vec3 three(const Float64Array& a, const char* what) {
-  if (a.size() != 3) throw py::value_error(std::string(what) + ": expected 3 numbers, got " + std::to_string(a.size()));
-  const double* p = a.data();
-  return Vec3(p[0], p[1], p[2]);
 }
 
 template <typename Get>
@@ -100,31 +77,10 @@ void bind_navigator(py::module_& m) {
            },
            py::arg("t_s"), py::arg("dtheta_b_rad"), py::arg("dvel_b_m_s"), py::arg("var_att") = 0.0,
            py::arg("var_vel") = 0.0)
-      .def("push_imu_rates",
-           [](StreamingNavigator& n, double t_s, const Float64Array& gyro, const Float64Array& accel, double var_att,
-              double var_vel) {
-             const Vec3 w = three(gyro, "gyro_rad_s"), f = three(accel, "accel_m_s2");
-             n.visit([&](auto& nav) {
-               const double dt = t_s - nav.time_s();   // mean rates over (time_s, t_s]; push_imu checks the order
-               nav.push_imu(t_s, w * dt, f * dt, var_att, var_vel);
-             });
-           },
-           py::arg("t_s"), py::arg("gyro_rad_s"), py::arg("accel_m_s2"), py::arg("var_att") = 0.0,
-           py::arg("var_vel") = 0.0,
-           "push_imu with the sample's mean rates over the interval since the last one (rad/s, m/s^2).")
       .def("push_gnss",
            [](StreamingNavigator& n, double t_s, double lat_rad, double lon_rad, double height_m,
               const Vec3& std_ned_m, const py::object& vel_n_m_s, const py::object& std_vel_m_s) {
-             GnssFix f;
-             f.t_s = t_s;
-             f.lat_rad = lat_rad;
-             f.lon_rad = lon_rad;
-             f.height_m = height_m;
-             f.std_ned_m = std_ned_m;
-             if (!vel_n_m_s.is_none()) {
-               f.vel_n = vel_n_m_s.cast<Vec3>();
-               f.std_vel_m_s = std_vel_m_s.is_none() ? Vec3::Constant(NAN) : std_vel_m_s.cast<Vec3>();
-             }
+             const GnssFix f = gnss_fix(t_s, lat_rad, lon_rad, height_m, std_ned_m, vel_n_m_s, std_vel_m_s);
              n.visit([&](auto& nav) { nav.push_gnss(f); });
            },
            py::arg("t_s"), py::arg("lat_rad"), py::arg("lon_rad"), py::arg("height_m"), py::arg("std_ned_m"),

@@ -91,14 +91,65 @@ def test_non_finite_samples_are_dropped_counted_and_equal_to_their_absence(case)
     ("push_mag", (0.5, [2e-5, 0, np.nan], [2e-5, 0, 4e-5]), "push_mag: expected finite time, measured field"),
 ])
 def test_the_core_refuses_a_non_finite_sample_and_stays_as_it_was(case, push, args, message):
+    """The raw core (_core.Navigator, increments in, the base of insfusion.Navigator) raises."""
     config, ds, _ = case
     nav = insfusion.Navigator(config, **{**_start(ds), "t0_s": 0.0})
-    core = nav._core
-    before = (core.time_s, core.lat_rad, core.covariance.copy())
+    before = (nav.time_s, nav.lat_rad, nav.covariance.copy())
     with pytest.raises(ValueError, match=message):
-        getattr(core, push)(*args)
-    assert (core.time_s, core.lat_rad) == before[:2]
-    np.testing.assert_array_equal(core.covariance, before[2])
+        getattr(insfusion._core.Navigator, push)(nav, *args)
+    assert (nav.time_s, nav.lat_rad) == before[:2]
+    np.testing.assert_array_equal(nav.covariance, before[2])
+    assert nav.dropped == {}
+
+
+def test_a_refusal_of_finite_numbers_is_raised_not_counted(case):
+    """Only a non-finite number makes a drop: time going backwards, a negative variance or a zero
+    position 1-sigma are the caller's errors, raised as the core words them."""
+    config, ds, _ = case
+    nav = insfusion.Navigator(config, **_start(ds))
+    t = ds.imu.t_s
+    nav.push_imu(t[1], ds.imu.gyro_rad_s[1], ds.imu.accel_m_s2[1])
+    with pytest.raises(ValueError, match="does not come after the state time"):
+        nav.push_imu(t[0], ds.imu.gyro_rad_s[1], ds.imu.accel_m_s2[1])
+    with pytest.raises(ValueError, match="var_vel: expected a finite variance >= 0"):
+        nav.push_imu(t[2], ds.imu.gyro_rad_s[2], ds.imu.accel_m_s2[2], 0.0, -1e-6)
+    with pytest.raises(ValueError, match="positive position 1-sigma"):
+        nav.push_gnss(t[2], ds.initial.lat_rad, ds.initial.lon_rad, 100.0, std_ned_m=[1.0, 0.0, 2.0])
+    assert nav.time_s == t[1] and nav.dropped == {}
+
+
+def test_without_a_model_field_the_geomagnetic_model_is_asked_at_the_position_every_refresh(case, monkeypatch):
+    """push_mag without model_n_T: the model's field at the navigator's position when the sample
+    comes, asked again only after field_refresh_s: the same state as pushing those fields."""
+    import insfusion.streaming as streaming
+    config, ds, inputs = case
+    asked = []
+
+    def model(start_years, t_s, lat_rad, lon_rad, height_m):
+        asked.append((t_s, lat_rad, lon_rad, height_m))
+        return streaming.geomag.field_ned_T(lat_rad, lon_rad, height_m, start_years + t_s / streaming.SECONDS_PER_YEAR)
+
+    monkeypatch.setattr(streaming, "_model_field_T", model)
+    start = {**_start(ds), "start_time_utc": ds.start_time_utc, "field_refresh_s": 5.0}
+    own, given = insfusion.Navigator(config, **start), insfusion.Navigator(config, **start)
+    im, field, field_t = 0, None, -math.inf
+    for k in range(1, ds.imu.t_s.size):
+        while im < len(inputs.mag) and inputs.mag[im, 0] <= ds.imu.t_s[k - 1] + 1e-6:
+            t_m = inputs.mag[im, 0]
+            if t_m - field_t >= 5.0:
+                field = streaming.geomag.field_ned_T(given.lat_rad, given.lon_rad, given.height_m,
+                                                     streaming.geomag.decimal_year(ds.start_time_utc)
+                                                     + t_m / streaming.SECONDS_PER_YEAR)
+                field_t = t_m
+            own.push_mag(t_m, inputs.mag[im, 1:4])
+            given.push_mag(t_m, inputs.mag[im, 1:4], model_n_T=np.asarray(field, float).reshape(3))
+            im += 1
+        for nav in (own, given):
+            nav.push_imu(ds.imu.t_s[k], ds.imu.gyro_rad_s[k], ds.imu.accel_m_s2[k])
+    assert im > 100
+    np.testing.assert_allclose([a[0] for a in asked], [0.0, 5.0, 10.0, 15.0, 20.0, 25.0], atol=0.011)   # 30 s
+    assert (own.lat_rad, *own.vel_n_m_s, *own.euler_rad) == (given.lat_rad, *given.vel_n_m_s, *given.euler_rad)
+    np.testing.assert_array_equal(own.covariance, given.covariance)
 
 
 def test_samples_may_be_any_sequence_of_three_numbers_and_nothing_else(case):
