@@ -3,7 +3,9 @@
 // - push_imu takes the sample's mean rates over the interval since the last one (rad/s, m/s^2),
 //   turned into increments: dtheta = w (t - t_prev), dvel = f (t - t_prev);
 // - push_mag without a model field takes the one model_field(t_s, lat_rad, lon_rad, height_m)
-//   gave at the current position, asked again every field_refresh_s of sample time;
+//   gave at the current position, asked again every field_refresh_s of sample time (model_field
+//   must hold no reference to the navigator: this class takes no part in the garbage collector's
+//   cycle detection, so such a cycle would never be freed);
 // - a sample the core refuses that holds a non-finite number is dropped and counted by reason in
 //   `dropped` (the core refuses before it changes anything); any other refusal (time going
 //   backwards, a negative variance) is raised.
@@ -113,7 +115,9 @@ void bind_sample_navigator(py::module_& m) {
                  });
            },
            py::arg("t_s"), py::arg("lat_rad"), py::arg("lon_rad"), py::arg("height_m"), py::arg("std_ned_m"),
-           py::arg("vel_n_m_s") = py::none(), py::arg("std_vel_m_s") = py::none())
+           py::arg("vel_n_m_s") = py::none(), py::arg("std_vel_m_s") = py::none(),
+           "A GNSS fix (rad, m; position 1-sigma N, E, D in m); its velocity (NED, m/s) and velocity 1-sigma "
+           "optional.")
       .def("push_mag",
            [](SampleNavigator& n, double t_s, const Float64Array& field_b_T, const py::object& model_n_T) {
              MagSample s;
@@ -128,7 +132,9 @@ void bind_sample_navigator(py::module_& m) {
                  kMagDrop, [&] { n.visit([&](auto& nav) { nav.push_mag(s); }); },
                  [&] { return finite(s.field_b_T) && finite(s.model_n_T); });
            },
-           py::arg("t_s"), py::arg("field_b_T"), py::arg("model_n_T") = py::none())
+           py::arg("t_s"), py::arg("field_b_T"), py::arg("model_n_T") = py::none(),
+           "A magnetometer sample (body, T) against the model field (NED, T); without model_n_T, the one "
+           "model_field gave at the current position within the last field_refresh_s.")
       .def_property_readonly("dropped", [](const SampleNavigator& n) {
         py::dict out;
         for (const auto& [reason, count] : n.dropped) out[py::str(reason)] = count;

@@ -89,7 +89,8 @@ class Navigator(_core.SampleNavigator):
 
     @property
     def dropped(self) -> dict[str, int]:
-        """The samples dropped for a non-finite number, by reason (a GNSS fix's velocity alone too)."""
+        """The samples dropped for a non-finite number so far, by reason (a GNSS fix's velocity alone
+        too): a new dict at each call."""
         out = dict(super().dropped)
         if self._velocity_drops:
             out["gnss: a non-finite velocity or velocity 1-sigma (the position used)"] = self._velocity_drops
