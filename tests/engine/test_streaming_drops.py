@@ -182,3 +182,17 @@ def test_a_state_that_overflows_stops_the_navigator_naming_the_time(case):
     with pytest.raises(RuntimeError, match=r"numerical failure at t = \d+\.\d+ s: .*no longer finite"):
         for k in range(11, 200):
             nav.push_imu(t[k], ds.imu.gyro_rad_s[k], np.array([1e300, 0.0, 0.0]))
+
+
+def test_a_navigator_is_freed_once_dropped(case):
+    """Its model-field callback holds no reference back to it (the core's class takes no part in
+    cycle detection, so such a cycle would never be freed)."""
+    import gc
+    import weakref
+    config, ds, _ = case
+    nav = insfusion.Navigator(config, **_start(ds))
+    nav.push_mag(ds.imu.t_s[0], [2e-5, 0.0, 4e-5])   # the callback asked once
+    gone = weakref.ref(nav)
+    del nav
+    gc.collect()
+    assert gone() is None
