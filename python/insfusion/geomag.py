@@ -34,6 +34,9 @@ MODEL_EPOCHS = (2010, 2015, 2020, 2025)
 _COEFFICIENT_FILES = {2010: "wmm/WMM_2010.COF", 2015: "wmm/WMM_2015v2.COF",
                       2020: "wmm/WMM_2020.COF", 2025: "wmm/WMM_2025.COF"}
 NT = 1e-9
+# The filter's time scale from a run's start (the batch engine's model field along the route and
+# the streaming navigator's): decimal year = decimal_year(start) + t_s / JULIAN_YEAR_S.
+JULIAN_YEAR_S = 365.25 * 86400.0
 
 
 def _naive_utc(when: dt.datetime | dt.date) -> dt.datetime:

@@ -29,7 +29,7 @@ def model_field_at(ds: Dataset, t_s: np.ndarray, step_s: float = 10.0) -> np.nda
         return np.zeros((0, 3))
     knots = np.arange(t_s[0], t_s[-1] + step_s, step_s)
     lat, lon, h = _route(ds, knots)
-    years = geomag.decimal_year(ds.start_time_utc) + knots / (365.25 * 86400.0)
+    years = geomag.decimal_year(ds.start_time_utc) + knots / geomag.JULIAN_YEAR_S
     field_knots = np.atleast_2d(geomag.field_ned_T(lat, lon, h, years))
     return np.column_stack([np.interp(t_s, knots, field_knots[:, i]) for i in range(3)])
 

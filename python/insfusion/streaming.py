@@ -30,12 +30,10 @@ from .dataset import ImuData
 from .initial_state import BASE_BLOCKS, hard_iron_prior_T, initial_covariance, quat_from_euler
 from .params import InitialState
 
-SECONDS_PER_YEAR = 365.25 * 86400.0
-
 
 def _model_field_T(start_years: float, t_s: float, lat_rad: float, lon_rad: float, height_m: float) -> np.ndarray:
     """The geomagnetic model's field (NED, T) at a position, t_s seconds after the start."""
-    return np.asarray(geomag.field_ned_T(lat_rad, lon_rad, height_m, start_years + t_s / SECONDS_PER_YEAR),
+    return np.asarray(geomag.field_ned_T(lat_rad, lon_rad, height_m, start_years + t_s / geomag.JULIAN_YEAR_S),
                       float).reshape(3)
 
 

@@ -127,7 +127,7 @@ def test_without_a_model_field_the_geomagnetic_model_is_asked_at_the_position_ev
 
     def model(start_years, t_s, lat_rad, lon_rad, height_m):
         asked.append((t_s, lat_rad, lon_rad, height_m))
-        return streaming.geomag.field_ned_T(lat_rad, lon_rad, height_m, start_years + t_s / streaming.SECONDS_PER_YEAR)
+        return streaming.geomag.field_ned_T(lat_rad, lon_rad, height_m, start_years + t_s / streaming.geomag.JULIAN_YEAR_S)
 
     monkeypatch.setattr(streaming, "_model_field_T", model)
     start = {**_start(ds), "start_time_utc": ds.start_time_utc, "field_refresh_s": 5.0}
@@ -139,7 +139,7 @@ def test_without_a_model_field_the_geomagnetic_model_is_asked_at_the_position_ev
             if t_m - field_t >= 5.0:
                 field = streaming.geomag.field_ned_T(given.lat_rad, given.lon_rad, given.height_m,
                                                      streaming.geomag.decimal_year(ds.start_time_utc)
-                                                     + t_m / streaming.SECONDS_PER_YEAR)
+                                                     + t_m / streaming.geomag.JULIAN_YEAR_S)
                 field_t = t_m
             own.push_mag(t_m, inputs.mag[im, 1:4])
             given.push_mag(t_m, inputs.mag[im, 1:4], model_n_T=np.asarray(field, float).reshape(3))
