@@ -307,6 +307,26 @@ def test_bad_imunoise_names_the_file_and_the_key(tmp_path):
         read_kfgins(config=files["config"])
 
 
+def test_bad_yaml_names_the_file_line_and_character(tmp_path):
+    """A configuration libyaml refuses is read again in pure Python, whose error shows the line and
+    names the offending character (libyaml's message gives only the position)."""
+    files = write_kfgins(synthetic_dataset(), tmp_path)
+    text = files["config"].read_text().replace("imudatarate: 200", "imudatarate: @200")
+    assert "@200" in text
+    files["config"].write_text(text)
+    with pytest.raises(DatasetError, match=r"(?s)kf-gins.yaml: not valid YAML: .*found character '@' that cannot "
+                                           r"start any token.*line \d+, column 14:\n *imudatarate: @200"):
+        read_kfgins(config=files["config"])
+
+
+def test_the_fast_yaml_reading_is_the_pure_python_one(tmp_path):
+    import yaml
+    from insfusion import Config
+    from insfusion.io.kfgins import _load_yaml
+    text = write_kfgins(synthetic_dataset(), tmp_path, sensors=Config.preset("paper"))["config"].read_text()
+    assert _load_yaml(yaml, text) == yaml.safe_load(text)
+
+
 def test_exported_random_walks_hold_the_vibration_in_quadrature():
     """KF-GINS has no vibration term: its arw/vrw carry ours in quadrature, in deg/sqrt(h) and
     m/s/sqrt(h) (sigma per sample / sqrt(rate) x 60), so both filters get the same process noise."""

@@ -315,12 +315,26 @@ def _yaml(path: Path) -> dict:
     import yaml
     text = read_text(path, DatasetError, "a KF-GINS YAML configuration")
     try:
-        cfg = yaml.safe_load(text)
+        cfg = _load_yaml(yaml, text)
     except yaml.YAMLError as exc:
         raise DatasetError(f"{path}: not valid YAML: {exc}") from None
     if not isinstance(cfg, dict) or not cfg.get("imupath"):
         raise DatasetError(f"{path}: not a KF-GINS configuration (no imupath naming the IMU file)")
     return cfg
+
+
+def _load_yaml(yaml, text: str):
+    """The document, by libyaml's safe loader where PyYAML has it (its wheels do): 1 ms for a
+    KF-GINS configuration against 10 ms in pure Python. A document it refuses is read again in pure
+    Python, whose error shows the line and names the character or alias (libyaml's gives only the
+    position), and whose reading stands if it accepts the document."""
+    fast = getattr(yaml, "CSafeLoader", None)
+    if fast is not None:
+        try:
+            return yaml.load(text, Loader=fast)
+        except yaml.YAMLError:
+            pass
+    return yaml.safe_load(text)
 
 
 def _finite(x) -> bool:
