@@ -1,8 +1,11 @@
-// insfusion._core.run_batch and free_inertial: whole arrays, GIL released, inputs not copied.
+// insfusion._core.run_batch, free_inertial and euler_std: whole arrays, GIL released, inputs not copied.
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 
+#include <string>
+
 #include "convert.hpp"
+#include "insfusion/euler_covariance.hpp"
 #include "insfusion/smoother.hpp"
 
 namespace insfusion::py_bind {
@@ -98,6 +101,31 @@ py::array_t<double> free_inertial_py(const py::object& init_obj, const py::array
   return nav;
 }
 
+/// euler_std (euler_covariance.hpp) row by row; the arrays may be strided views (P_att is the
+/// attitude block of cov_blocks, cov_blocks[:, 2]).
+py::array_t<double> euler_std_py(const py::array_t<double>& euler_rad, const py::array_t<double>& P_att) {
+  if (euler_rad.ndim() != 2 || euler_rad.shape(1) != 3)
+    throw py::value_error("euler_rad: expected (N, 3) roll, pitch, yaw rows");
+  const py::ssize_t n = euler_rad.shape(0);
+  if (P_att.ndim() != 3 || P_att.shape(0) != n || P_att.shape(1) != 3 || P_att.shape(2) != 3)
+    throw py::value_error("P_att: expected (" + std::to_string(n) + ", 3, 3), one 3x3 covariance per euler_rad row");
+  py::array_t<double> out({n, py::ssize_t(3)});
+  const auto e = euler_rad.unchecked<2>();
+  const auto P = P_att.unchecked<3>();
+  auto o = out.mutable_unchecked<2>();
+  {
+    py::gil_scoped_release release;
+    for (py::ssize_t k = 0; k < n; ++k) {
+      Mat3 Pk;
+      for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) Pk(i, j) = P(k, i, j);
+      const Vec3 s = euler_std(Vec3(e(k, 0), e(k, 1), e(k, 2)), Pk);
+      for (int i = 0; i < 3; ++i) o(k, i) = s(i);
+    }
+  }
+  return out;
+}
+
 }  // namespace
 
 void bind_batch(py::module_& m) {
@@ -114,6 +142,9 @@ void bind_batch(py::module_& m) {
         py::arg("params"), "The state layout the parameters choose: {'size': n, block name: offset, ...}.");
   m.def("free_inertial", &free_inertial_py, py::arg("init"), py::arg("imu"),
         "Free inertial navigation over raw increments imu (N,7) from the initial state; (N,10) rows.");
+  m.def("euler_std", &euler_std_py, py::arg("euler_rad"), py::arg("P_att"),
+        "1-sigma (N,3) of roll, pitch, yaw (rad) from the rows euler_rad (N,3) and the phi covariances P_att "
+        "(N,3,3), e.g. cov_blocks[:, 2] (euler_covariance.hpp).");
   m.attr("IMU_COLS") = int(kImuCols);
   m.attr("GNSS_COLS") = int(kGnssCols);
   m.attr("MAG_COLS") = int(kMagCols);

@@ -9,7 +9,7 @@ void bind_functions(pybind11::module_& m);
 }  // namespace insfusion::py_bind
 
 PYBIND11_MODULE(_core, m) {
-  m.doc() = "insfusion C++ core: strapdown INS and 15-state error-state EKF (docs/algorithm.md)";
+  m.doc() = "insfusion C++ core: strapdown INS and error-state EKF, 15 to 27 states (docs/algorithm.md)";
   insfusion::py_bind::bind_batch(m);
   insfusion::py_bind::bind_navigator(m);
   insfusion::py_bind::bind_sample_navigator(m);   // after its base, Navigator

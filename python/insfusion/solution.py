@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import _core
 from .dataset import TRAJECTORY_COLUMNS, Trajectory, read_csv_columns, trajectory_columns
 from .numbers_csv import write_numbers
 from .params import INNOVATION_COLUMNS
@@ -28,30 +29,6 @@ OPTIONAL_BLOCK_COLUMNS = {
     "gyro_scale": (["gyro_scale_x_ppm", "gyro_scale_y_ppm", "gyro_scale_z_ppm"], 1e6),
     "accel_scale": (["accel_scale_x_ppm", "accel_scale_y_ppm", "accel_scale_z_ppm"], 1e6),
 }
-
-
-def euler_std(euler_rad: np.ndarray, P_att: np.ndarray) -> np.ndarray:
-    """1-sigma of (roll, pitch, yaw), (N, 3), from the covariance of phi (n-frame), (N, 3, 3).
-
-    C_hat = exp(-[phi x]) C and C(e + de) C(e)^T = I + [(E de) x] with E = [Rz Ry e1, Rz e2, e3]
-    (columns: the roll, pitch and yaw axes in NED) give de = -E^-1 phi, so
-    cov(de) = E^-1 P_att E^-T, where (solving E de = v row by row)
-    E^-1 = [[cy/cp, sy/cp, 0], [-sy, cy, 0], [cy tp, sy tp, 1]];
-    the variance of angle i is its row r = (a, b, c) of E^-1 in r P r^T (0.06-0.08 s over a 30-min
-    run, against 0.14-0.24 s for the whole product by einsum)."""
-    _, pitch, yaw = euler_rad.T
-    cy, sy, cp, tp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.tan(pitch)
-    P00, P11, P22 = P_att[:, 0, 0], P_att[:, 1, 1], P_att[:, 2, 2]
-    P01, P02, P12 = [0.5 * (P_att[:, i, j] + P_att[:, j, i]) for i, j in ((0, 1), (0, 2), (1, 2))]
-
-    def row_variance(a, b, c=None):   # r P r^T for r = (a, b, c); c = None: c = 0
-        v = a * a * P00 + b * b * P11 + 2.0 * a * b * P01
-        return v if c is None else v + c * c * P22 + 2.0 * (a * c * P02 + b * c * P12)
-
-    var = np.empty((3, tp.size))   # filled by angle, returned as its (N, 3) transpose: each angle's column contiguous
-    var[0], var[1] = row_variance(cy / cp, sy / cp), row_variance(-sy, cy)
-    var[2] = row_variance(cy * tp, sy * tp, np.ones_like(tp))
-    return np.sqrt(np.clip(var.T, 0.0, None))
 
 
 @dataclass
@@ -82,7 +59,7 @@ class Solution:
         traj = Trajectory(t_s=nav[:, 0], lat_rad=nav[:, 1], lon_rad=nav[:, 2], height_m=nav[:, 3],
                           vel_ned_m_s=nav[:, 4:7], euler_rad=nav[:, 7:10])
         return cls(trajectory=traj, std_ned_m=std[:, 0:3], std_vel_ned_m_s=std[:, 3:6],
-                   std_euler_rad=euler_std(traj.euler_rad, out["cov_blocks"][:, 2]),
+                   std_euler_rad=_core.euler_std(traj.euler_rad, out["cov_blocks"][:, 2]),
                    cov_blocks=out["cov_blocks"], gyro_bias_rad_s=out["bias"][:, 0:3],
                    accel_bias_m_s2=out["bias"][:, 3:6], std_gyro_bias_rad_s=std[:, layout["gyro_bias"]:layout["gyro_bias"] + 3],
                    std_accel_bias_m_s2=std[:, layout["accel_bias"]:layout["accel_bias"] + 3],

@@ -1,10 +1,13 @@
 """The Euler-angle 1-sigma in solution.csv: the Jacobian from phi to (roll, pitch, yaw) that
-euler_std uses, against a numerical one from scipy's rotations (independent of ours)."""
+_core.euler_std (euler_covariance.hpp) and its NumPy reference use, against a numerical one from
+scipy's rotations (independent of ours); and the C++ against the reference on the strided views
+the Solution hands it."""
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from insfusion.solution import euler_std
+from insfusion import _core
+from insfusion.reference.euler_covariance import euler_std as euler_std_reference
 
 
 def _euler_from_dcm(C_nb: np.ndarray) -> np.ndarray:
@@ -25,14 +28,44 @@ def _numerical_jacobian(euler_rad: np.ndarray, h: float = 1e-7) -> np.ndarray:
     return J / (2 * h)
 
 
+def _random_attitudes(rng, n):
+    euler = np.column_stack([rng.uniform(-np.pi, np.pi, n), rng.uniform(-1.4, 1.4, n), rng.uniform(-np.pi, np.pi, n)])
+    A = rng.normal(size=(n, 3, 3))
+    return euler, A @ np.transpose(A, (0, 2, 1)) * 1e-4
+
+
 @pytest.mark.parametrize("seed", range(5))
-def test_euler_covariance_matches_numerical_jacobian(seed):
-    rng = np.random.default_rng(seed)
-    euler = np.column_stack([rng.uniform(-np.pi, np.pi, 8), rng.uniform(-1.4, 1.4, 8),
-                             rng.uniform(-np.pi, np.pi, 8)])
-    A = rng.normal(size=(8, 3, 3))
-    P_att = A @ np.transpose(A, (0, 2, 1)) * 1e-4
+@pytest.mark.parametrize("euler_std", [_core.euler_std, euler_std_reference], ids=["cpp", "reference"])
+def test_euler_covariance_matches_numerical_jacobian(seed, euler_std):
+    euler, P_att = _random_attitudes(np.random.default_rng(seed), 8)
     got = euler_std(euler, P_att)
     for i in range(8):
         J = _numerical_jacobian(euler[i])
         np.testing.assert_allclose(got[i], np.sqrt(np.diag(J @ P_att[i] @ J.T)), rtol=1e-6, atol=1e-12)
+
+
+def test_cpp_matches_the_reference_on_strided_views():
+    """The Solution passes nav[:, 7:10] and cov_blocks[:, 2]: views, not copies. An asymmetric P
+    counts by its symmetric part alone; a negative variance (an indefinite P) gives 0."""
+    rng = np.random.default_rng(11)
+    n = 5000
+    euler, P_att = _random_attitudes(rng, n)
+    nav = np.zeros((n, 10))
+    nav[:, 7:10] = euler
+    cov_blocks = rng.normal(size=(n, 3, 3, 3))
+    K = rng.normal(scale=1e-3, size=(n, 3, 3))
+    cov_blocks[:, 2] = P_att + (K - np.transpose(K, (0, 2, 1)))   # its symmetric part is P_att
+    cov_blocks[:7, 2] = -np.eye(3)                                 # indefinite: variance 0
+    got = _core.euler_std(nav[:, 7:10], cov_blocks[:, 2])
+    np.testing.assert_allclose(got, euler_std_reference(nav[:, 7:10], cov_blocks[:, 2]), rtol=1e-12, atol=0.0)
+    P_att[:7] = -np.eye(3)
+    np.testing.assert_allclose(got, euler_std_reference(euler, P_att), rtol=1e-12, atol=0.0)
+    assert np.all(got[:7] == 0.0) and np.all(got[7:] > 0.0)
+
+
+def test_cpp_names_a_wrong_shape():
+    euler, P_att = _random_attitudes(np.random.default_rng(0), 4)
+    with pytest.raises(ValueError, match=r"euler_rad: expected \(N, 3\)"):
+        _core.euler_std(euler[:, :2], P_att)
+    with pytest.raises(ValueError, match=r"P_att: expected \(4, 3, 3\)"):
+        _core.euler_std(euler, P_att[:3])
