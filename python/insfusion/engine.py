@@ -62,6 +62,21 @@ def _checked(ds: Dataset) -> tuple[Dataset, str | None]:
     return ds, repeat_note
 
 
+def _without_unused_mag_blocks(config: Config, ds: Dataset) -> tuple[Config, list[str]]:
+    """The configuration without the hard-iron and field-error blocks (docs/algorithm.md §0.1)
+    when no magnetometer sample will be fused: no update reaches them and nothing in the dynamics
+    couples them to the other states, so they would only carry their prior (and 12 columns of it
+    in solution.csv) at the cost of a larger state."""
+    flt = config.filter
+    fused = flt.use_mag and ds.mag is not None and ds.mag.t_s.size > 0
+    if fused or not (flt.mag_bias_states or flt.field_error_states):
+        return config, []
+    why = "no magnetometer data" if flt.use_mag else "the magnetometer not used"
+    config = config.replace(filter=replace(flt, mag_bias_states=False, field_error_states=False))
+    return config, [f"{why}: the hard-iron and field-error blocks left out of the state (they would only "
+                    "hold their prior)"]
+
+
 def prepare(ds: Dataset, config: Config, engine: str = "cpp", describe: bool = True) -> EngineInputs:
     """The engine's inputs and the notes on how they were made; describe=False leaves out what
     only the notes use (the IMU noise measured on the data, unless the filter takes it from there)."""
@@ -72,10 +87,11 @@ def _prepare_checked(ds: Dataset, repeat_note: str | None, config: Config, engin
                      describe: bool) -> EngineInputs:
     """prepare() of a dataset that _checked() returned."""
     imu = ds.imu
+    config, layout_notes = _without_unused_mag_blocks(config, ds)
     config, noise_notes = with_measured_noise(config, ds, describe)
     params = config.filter_params(ds.lever_arm_b_m)
     init, how = initial_state(ds, config, state_blocks(params, engine))
-    notes = [how] + noise_notes + ([repeat_note] if repeat_note else [])
+    notes = [how] + noise_notes + layout_notes + ([repeat_note] if repeat_note else [])
     if ds.mag is not None and ds.mag.calibrated and params.mag_bias_states:
         sigma = dataset_hard_iron_prior_T(config, ds) * 1e6
         notes.append("magnetometer samples calibrated: residual hard-iron prior "

@@ -135,3 +135,33 @@ def test_the_report_filter_has_15_states_and_no_extra_columns(tmp_path):
     assert sol.block_estimates == {}
     sol.write(tmp_path)
     assert "mag_bias_x_uT" not in (tmp_path / "solution.csv").read_text().splitlines()[0]
+
+
+@pytest.mark.parametrize("why", ["no magnetometer data", "the magnetometer not used"])
+def test_without_magnetometer_samples_the_blocks_are_left_out_and_change_nothing(why):
+    """No sample reaches the hard-iron and field-error blocks and nothing couples them to the other
+    states, so they are left out (15 states); kept, they would give the same navigation to the
+    last bit (the engine run with them on the same inputs) and only carry their prior."""
+    from insfusion import _core
+    from insfusion.engine import prepare, state_blocks
+    from insfusion.initial_state import initial_state
+    ds = _simulate(5, duration_s=120.0)
+    config = Config.preset("paper")
+    if why == "no magnetometer data":
+        ds = dataclasses.replace(ds, mag=None)
+    else:
+        config = config.replace(filter=dataclasses.replace(config.filter, use_mag=False))
+    sol = insfusion.run(ds, config)
+    assert sol.block_estimates == {} and sol.cov_blocks.shape[0] == ds.imu.t_s.size
+    assert any(n.startswith(f"{why}: the hard-iron and field-error blocks left out") for n in sol.notes)
+    inputs = prepare(ds, config)
+    assert state_blocks(inputs.params)["size"] == 15
+    kept = dataclasses.replace(inputs.params, mag_bias_states=True, field_error_states=True)
+    kept_init, _ = initial_state(ds, config, state_blocks(kept))
+    with_blocks = _core.run_batch(kept, kept_init, inputs.imu, inputs.gnss, inputs.mag, inputs.imu_increment_var)
+    without = _core.run_batch(inputs.params, inputs.init, inputs.imu, inputs.gnss, inputs.mag, inputs.imu_increment_var)
+    assert with_blocks["std"].shape[1] == 21
+    for key in ("nav", "cov_blocks", "bias"):
+        np.testing.assert_array_equal(with_blocks[key], without[key])
+    np.testing.assert_array_equal(with_blocks["std"][:, :15], without["std"])
+    np.testing.assert_array_equal(with_blocks["innovations"], without["innovations"])
