@@ -15,7 +15,8 @@ Cases (the simulator's [mag] settings, docs/simulator.md):
   soft_3        that hard iron plus 3 % soft iron, not calibrated
   soft_3_cal    the same, calibrated first by insfusion magcal on the run's own log (the attitude fit:
                 the log has GNSS; left as it is
-                where magcal refuses the log: too little turning; counted)
+                where magcal refuses the log: too little turning; counted, and the rows
+                soft_3_cal_accepted are those of the other logs alone)
   disturbance   a 20 uT field (body frame) for 30 s from t = 900 s
 Filters: the report's (report_15_state); the default on the data as they come (a simulated
 magnetometer without hard or soft iron is calibrated, and says so: hard-iron prior [mag]
@@ -175,6 +176,39 @@ def one(task):
     return case, out
 
 
+def summarize(runs: list[dict], filters: list[str], case: str) -> dict:
+    """Each filter's row over the runs of one case: RMS over the runs (all epochs and after
+    SKIP_S), the mean NEES, and for the disturbance how far it moved the attitude."""
+    rows = {}
+    for name in filters:
+        row = {"all": rms_table(average_runs([r[name]["all"] for r in runs])),
+               "late": rms_table(average_runs([r[name]["late"] for r in runs])),
+               "nees": {k: float(np.mean([r[name]["nees"][k] for r in runs])) for k in runs[0][name]["nees"]}}
+        if case == "disturbance":
+            d = [r[name]["disturbance"] for r in runs]
+            row["disturbance"] = {
+                f"{key}_{stat.__name__}": float(stat([x[key] for x in d]))
+                for key in ("roll_pitch_moved_sigma", "roll_pitch_moved_sigma_if_dropped", "mag_used_again_after_s")
+                for stat in (np.median, np.max)}
+        rows[name] = row
+    return rows
+
+
+def tables(results: list[tuple[str, dict]], cases: list[str], filters: list[str]) -> dict:
+    """{case: {"calibration_refused": n, filter: row}} from the runs' (case, result) pairs; where
+    magcal refused some logs of a case (they ran uncalibrated), "<case>_accepted" holds the rows
+    of the others alone."""
+    table = {}
+    for case in cases:
+        runs = [r for c, r in results if c == case]
+        refused = sum(r["calibration_refused"] for r in runs)
+        table[case] = {"calibration_refused": refused, **summarize(runs, filters, case)}
+        if 0 < refused < len(runs):
+            accepted = [r for r in runs if not r["calibration_refused"]]
+            table[f"{case}_accepted"] = {"calibration_refused": 0, **summarize(accepted, filters, case)}
+    return table
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=10)
@@ -199,21 +233,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     with ProcessPoolExecutor(args.jobs) as pool:
         results = list(pool.map(one, tasks))
-    table = {}
-    for case in args.cases:
-        runs = [r for c, r in results if c == case]
-        table[case] = {"calibration_refused": sum(r["calibration_refused"] for r in runs)}
-        for name in args.filters:
-            row = {"all": rms_table(average_runs([r[name]["all"] for r in runs])),
-                   "late": rms_table(average_runs([r[name]["late"] for r in runs])),
-                   "nees": {k: float(np.mean([r[name]["nees"][k] for r in runs])) for k in runs[0][name]["nees"]}}
-            if case == "disturbance":
-                d = [r[name]["disturbance"] for r in runs]
-                row["disturbance"] = {
-                    f"{key}_{stat.__name__}": float(stat([x[key] for x in d]))
-                    for key in ("roll_pitch_moved_sigma", "roll_pitch_moved_sigma_if_dropped", "mag_used_again_after_s")
-                    for stat in (np.median, np.max)}
-            table[case][name] = row
+    table = tables(results, args.cases, args.filters)
     print(f"{len(tasks)} runs ({args.runs} x {len(args.modes)} modes x {len(args.cases)} cases), "
           f"{time.perf_counter() - t0:.0f} s; RMS over the runs, whole run / after {SKIP_S:.0f} s; "
           "NEES after it (3 dof each)")
@@ -222,10 +242,11 @@ def main(argv=None) -> int:
     print("| case | filter | " + " | ".join(short[k] for k in TABLE_KEYS) + " | NEES pos / vel / att |")
     print("|---|---|" + "---|" * (len(TABLE_KEYS) + 1))
     for case, rows in table.items():
+        rows = dict(rows)
         refused = rows.pop("calibration_refused")
         if refused:
             print(f"  ({case}: magcal refused {refused} of {args.runs * len(args.modes)} logs: too little turning; "
-                  "those ran uncalibrated)")
+                  f"those ran uncalibrated; {case}_accepted: the others alone)")
         for name, row in rows.items():
             cells = [f"{row['all'][k]:.3g} / {row['late'][k]:.3g}" for k in TABLE_KEYS]
             n = row["nees"]
