@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 
-from . import _core
 from .dataset import TRAJECTORY_COLUMNS, Trajectory, read_csv_columns, trajectory_columns
 from .numbers_csv import write_numbers
 from .params import INNOVATION_COLUMNS
@@ -29,6 +28,16 @@ OPTIONAL_BLOCK_COLUMNS = {
     "gyro_scale": (["gyro_scale_x_ppm", "gyro_scale_y_ppm", "gyro_scale_z_ppm"], 1e6),
     "accel_scale": (["accel_scale_x_ppm", "accel_scale_y_ppm", "accel_scale_z_ppm"], 1e6),
 }
+
+
+def _euler_std(engine: str):
+    """The Euler angles' 1-sigma from the engine's own side (euler_covariance.hpp, or its NumPy
+    reference for the reference engine, which needs no compiled core)."""
+    if engine == "reference":
+        from .reference.euler_covariance import euler_std
+        return euler_std
+    from ._core import euler_std
+    return euler_std
 
 
 @dataclass
@@ -59,7 +68,7 @@ class Solution:
         traj = Trajectory(t_s=nav[:, 0], lat_rad=nav[:, 1], lon_rad=nav[:, 2], height_m=nav[:, 3],
                           vel_ned_m_s=nav[:, 4:7], euler_rad=nav[:, 7:10])
         return cls(trajectory=traj, std_ned_m=std[:, 0:3], std_vel_ned_m_s=std[:, 3:6],
-                   std_euler_rad=_core.euler_std(traj.euler_rad, out["cov_blocks"][:, 2]),
+                   std_euler_rad=_euler_std(engine)(traj.euler_rad, out["cov_blocks"][:, 2]),
                    cov_blocks=out["cov_blocks"], gyro_bias_rad_s=out["bias"][:, 0:3],
                    accel_bias_m_s2=out["bias"][:, 3:6], std_gyro_bias_rad_s=std[:, layout["gyro_bias"]:layout["gyro_bias"] + 3],
                    std_accel_bias_m_s2=std[:, layout["accel_bias"]:layout["accel_bias"] + 3],
