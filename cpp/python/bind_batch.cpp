@@ -1,4 +1,4 @@
-// insfusion._core.run_batch, free_inertial and euler_std: whole arrays, GIL released, inputs not copied.
+// insfusion._core.run_batch, free_inertial and euler_std: whole arrays, GIL released, float64 inputs not copied.
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 

@@ -68,13 +68,13 @@ def _without_unused_mag_blocks(config: Config, ds: Dataset) -> tuple[Config, lis
     couples them to the other states, so they would only carry their prior (and 12 columns of it
     in solution.csv) at the cost of a larger state."""
     flt = config.filter
-    fused = flt.use_mag and ds.mag is not None and ds.mag.t_s.size > 0
-    if fused or not (flt.mag_bias_states or flt.field_error_states):
+    blocks = [name for name, on in (("hard-iron", flt.mag_bias_states), ("field-error", flt.field_error_states)) if on]
+    if not blocks or (flt.use_mag and ds.mag is not None and ds.mag.t_s.size > 0):
         return config, []
-    why = "no magnetometer data" if flt.use_mag else "the magnetometer not used"
     config = config.replace(filter=replace(flt, mag_bias_states=False, field_error_states=False))
-    return config, [f"{why}: the hard-iron and field-error blocks left out of the state (they would only "
-                    "hold their prior)"]
+    several = len(blocks) > 1
+    return config, [f"state: no magnetometer sample to fuse, so the {' and '.join(blocks)} block{'s' if several else ''} "
+                    f"left out (nothing would move {'them' if several else 'it'} from the prior)"]
 
 
 def prepare(ds: Dataset, config: Config, engine: str = "cpp", describe: bool = True) -> EngineInputs:
@@ -163,8 +163,9 @@ def run(ds: Dataset, config: Config | None = None, engine: str = "cpp", smooth: 
                      f"{np.sqrt(considered[2]):.2f} m D, 1-sigma) cannot be estimated by the filter and "
                      "is included in the reported position 1-sigma")
     if config.filter.covariance_interval_s > 0:
-        notes.append(f"covariance propagated once per {config.filter.covariance_interval_s:g} s, and the magnetometer "
-                     "fused as the mean of each interval's samples (one record each; docs/algorithm.md §8c)")
+        means = (", and the magnetometer fused as the mean of each interval's samples (one record each; "
+                 "docs/algorithm.md §8c)" if config.filter.use_mag and len(inputs.mag) else " (docs/algorithm.md §8c)")
+        notes.append(f"covariance propagated once per {config.filter.covariance_interval_s:g} s{means}")
     if ds.mag is not None and not config.filter.use_mag:
         notes.append("magnetometer present but not used (filter.use_mag = false)")
     if ds.mag is None:

@@ -140,8 +140,9 @@ def test_the_report_filter_has_15_states_and_no_extra_columns(tmp_path):
 @pytest.mark.parametrize("why", ["no magnetometer data", "the magnetometer not used"])
 def test_without_magnetometer_samples_the_blocks_are_left_out_and_change_nothing(why):
     """No sample reaches the hard-iron and field-error blocks and nothing couples them to the other
-    states, so they are left out (15 states); kept, they would give the same navigation to the
-    last bit (the engine run with them on the same inputs) and only carry their prior."""
+    states, so they are left out (15 states); kept, they would give the same forward navigation to
+    the last bit (the engine run with them on the same inputs), the same smoothed one up to
+    rounding (the backward pass sums over more columns), and only carry their prior."""
     from insfusion import _core
     from insfusion.engine import prepare, state_blocks
     from insfusion.initial_state import initial_state
@@ -153,7 +154,9 @@ def test_without_magnetometer_samples_the_blocks_are_left_out_and_change_nothing
         config = config.replace(filter=dataclasses.replace(config.filter, use_mag=False))
     sol = insfusion.run(ds, config)
     assert sol.block_estimates == {} and sol.cov_blocks.shape[0] == ds.imu.t_s.size
-    assert any(n.startswith(f"{why}: the hard-iron and field-error blocks left out") for n in sol.notes)
+    assert "state: no magnetometer sample to fuse, so the hard-iron and field-error blocks left out " \
+           "(nothing would move them from the prior)" in sol.notes
+    assert not any("magnetometer fused as the mean" in n for n in sol.notes)
     inputs = prepare(ds, config)
     assert state_blocks(inputs.params)["size"] == 15
     kept = dataclasses.replace(inputs.params, mag_bias_states=True, field_error_states=True)
@@ -165,3 +168,10 @@ def test_without_magnetometer_samples_the_blocks_are_left_out_and_change_nothing
         np.testing.assert_array_equal(with_blocks[key], without[key])
     np.testing.assert_array_equal(with_blocks["std"][:, :15], without["std"])
     np.testing.assert_array_equal(with_blocks["innovations"], without["innovations"])
+    args = (inputs.imu, inputs.gnss, inputs.mag, inputs.imu_increment_var)
+    every_step = {"covariance_interval_s": 0.0}   # what the smoother needs (§8c)
+    smoothed_with = _core.run_batch(dataclasses.replace(kept, **every_step), kept_init, *args, smooth=True)["smoothed"]
+    smoothed = _core.run_batch(dataclasses.replace(inputs.params, **every_step), inputs.init, *args,
+                               smooth=True)["smoothed"]
+    for key in ("nav", "cov_blocks", "bias"):   # measured: 3e-14 in nav, 6e-13 in cov_blocks
+        np.testing.assert_allclose(smoothed_with[key], smoothed[key], rtol=1e-9, atol=1e-11)

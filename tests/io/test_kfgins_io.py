@@ -319,12 +319,20 @@ def test_bad_yaml_names_the_file_line_and_character(tmp_path):
         read_kfgins(config=files["config"])
 
 
-def test_the_fast_yaml_reading_is_the_pure_python_one(tmp_path):
+def test_the_fast_yaml_reading_is_the_pure_python_one(tmp_path, monkeypatch):
     import yaml
     from insfusion import Config
     from insfusion.io.kfgins import _load_yaml
     text = write_kfgins(synthetic_dataset(), tmp_path, sensors=Config.preset("paper"))["config"].read_text()
-    assert _load_yaml(yaml, text) == yaml.safe_load(text)
+    expected = yaml.safe_load(text)
+    assert _load_yaml(yaml, text) == expected
+    if getattr(yaml, "CSafeLoader", None) is None:
+        pytest.skip("this PyYAML has no libyaml: the pure-Python loader is the only one")
+
+    def no_pure_python(_text):
+        raise AssertionError("the pure-Python loader was used for a document libyaml reads")
+    monkeypatch.setattr(yaml, "safe_load", no_pure_python)
+    assert _load_yaml(yaml, text) == expected                 # by libyaml alone
 
 
 def test_exported_random_walks_hold_the_vibration_in_quadrature():

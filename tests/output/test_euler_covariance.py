@@ -69,3 +69,15 @@ def test_cpp_names_a_wrong_shape():
         _core.euler_std(euler[:, :2], P_att)
     with pytest.raises(ValueError, match=r"P_att: expected \(4, 3, 3\)"):
         _core.euler_std(euler, P_att[:3])
+
+
+def test_cpp_takes_empty_and_non_float64_rows_as_the_reference_does():
+    assert _core.euler_std(np.zeros((0, 3)), np.zeros((0, 3, 3))).shape == (0, 3)
+    euler, P_att = _random_attitudes(np.random.default_rng(3), 6)
+    np.testing.assert_allclose(_core.euler_std(euler.astype(np.float32), P_att.astype(np.float32)),
+                               euler_std_reference(euler.astype(np.float32).astype(float),
+                                                   P_att.astype(np.float32).astype(float)), rtol=1e-12)
+    zero = _core.euler_std(np.zeros((1, 3)), -0.0 * np.ones((1, 3, 3)))
+    assert np.all(zero == 0.0) and not np.any(np.signbit(zero))     # a -0.0 variance is 0, not -0
+    nan = _core.euler_std(np.zeros((1, 3)), np.full((1, 3, 3), np.nan))
+    assert np.all(np.isnan(nan)) and np.all(np.isnan(euler_std_reference(np.zeros((1, 3)), np.full((1, 3, 3), np.nan))))

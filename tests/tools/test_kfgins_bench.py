@@ -26,7 +26,7 @@ def test_both_sides_timed_and_the_peer_read_at_its_epochs(tool, tmp_path, capsys
     assert theirs["vertical_position_m"] < 1e-3 and theirs["velocity_m_s"] < 1e-9
     assert np.isfinite(list(ours.values())).all() and ours["horizontal_position_m"] < 20.0
     printed = capsys.readouterr().out
-    assert "as fast (median of the rounds' ratios); the floor" in printed and "the floor " in printed
+    assert "as fast (median of the rounds' ratios); the floor" in printed
 
 
 def test_a_floor_that_writes_other_bytes_stops_the_benchmark(tool, tmp_path, kfgins_stand_in, monkeypatch):

@@ -6,7 +6,6 @@
 // the variance of angle i is r P r^T for its row r of E^-1, over the symmetric part of P.
 #pragma once
 
-#include <algorithm>
 #include <cmath>
 
 #include "insfusion/rotation.hpp"
@@ -26,8 +25,8 @@ inline Vec3 euler_std(const Vec3& euler_rad, const Mat3& P_att) {
   const double var_pitch = horizontal(-sy, cy);
   const double a = cy * tp, b = sy * tp;                // r = (a, b, 1)
   const double var_yaw = horizontal(a, b) + P_att(2, 2) + 2.0 * (a * P02 + b * P12);
-  return Vec3(std::sqrt(std::max(var_roll, 0.0)), std::sqrt(std::max(var_pitch, 0.0)),
-              std::sqrt(std::max(var_yaw, 0.0)));
+  const auto sigma = [](double var) { return var <= 0.0 ? 0.0 : std::sqrt(var); };   // NaN stays NaN
+  return Vec3(sigma(var_roll), sigma(var_pitch), sigma(var_yaw));
 }
 
 }  // namespace insfusion
