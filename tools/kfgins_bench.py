@@ -17,8 +17,10 @@ navigation result, IMU errors and state 1-sigma, insfusion its solution.csv and 
 A third process is timed in each round, the floor: what no Python reader and writer of these files
 can skip. It starts Python, imports numpy and polars, parses IMU.txt with polars, and writes
 insfusion's own solution.csv (its table loaded from a .npy, taken from the first run) with
-polars, with no filter and no checks. Its bytes are checked against solution.csv. KF-GINS's time
-over the floor's is the most any such process could be faster than KF-GINS.
+polars, with no filter and no checks. Its bytes are checked against solution.csv. It reads no
+GNSS.txt and writes no innovations.csv, so it is a lower bound: KF-GINS's time over the floor's is
+more than any process that reads these files and writes that solution.csv could reach. Each side
+runs once, not counted, before the rounds.
 
 KF-GINS is not part of insfusion: build it from its own repository and pass its executable.
 """
@@ -93,7 +95,8 @@ def _case(kfgins: str, duration_s: float, rate_hz: float, runs: int, tmp: Path) 
     ours_out = folder / "insfusion"
     ours = [sys.executable, "-m", "insfusion", "run", str(files["config"]), "--out", str(ours_out)]
     theirs = [kfgins, str(files["config"])]
-    subprocess.run(ours, stdout=subprocess.DEVNULL, check=True)   # its solution.csv gives the floor its table
+    _timed(ours, "insfusion run")    # not counted: a warm-up of each, and this solution.csv is the floor's table
+    _timed(theirs, "KF-GINS")
     floor, floor_out = _floor_command(files["imu"], ours_out / "solution.csv", folder)
     rounds = [(_timed(ours, "insfusion run"), _timed(theirs, "KF-GINS"), _timed(floor, "the floor"))
              for _ in range(runs)]

@@ -168,7 +168,7 @@ def run(ds: Dataset, config: Config | None = None, engine: str = "cpp", smooth: 
         notes.append(f"covariance propagated once per {config.filter.covariance_interval_s:g} s{means}")
     if ds.mag is not None and not config.filter.use_mag:
         notes.append("magnetometer present but not used (filter.use_mag = false)")
-    if ds.mag is None:
+    if ds.mag is None or ds.mag.t_s.size == 0:
         notes.append("no magnetometer data: heading is observable only through GNSS in motion")
     filtered = Solution.from_engine(out, notes=notes, engine=engine)
     if not smooth:

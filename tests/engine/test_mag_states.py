@@ -137,7 +137,7 @@ def test_the_report_filter_has_15_states_and_no_extra_columns(tmp_path):
     assert "mag_bias_x_uT" not in (tmp_path / "solution.csv").read_text().splitlines()[0]
 
 
-@pytest.mark.parametrize("why", ["no magnetometer data", "the magnetometer not used"])
+@pytest.mark.parametrize("why", ["no magnetometer data", "no magnetometer samples", "the magnetometer not used"])
 def test_without_magnetometer_samples_the_blocks_are_left_out_and_change_nothing(why):
     """No sample reaches the hard-iron and field-error blocks and nothing couples them to the other
     states, so they are left out (15 states); kept, they would give the same forward navigation to
@@ -150,6 +150,8 @@ def test_without_magnetometer_samples_the_blocks_are_left_out_and_change_nothing
     config = Config.preset("paper")
     if why == "no magnetometer data":
         ds = dataclasses.replace(ds, mag=None)
+    elif why == "no magnetometer samples":
+        ds = dataclasses.replace(ds, mag=dataclasses.replace(ds.mag, t_s=ds.mag.t_s[:0], field_b_T=ds.mag.field_b_T[:0]))
     else:
         config = config.replace(filter=dataclasses.replace(config.filter, use_mag=False))
     sol = insfusion.run(ds, config)
@@ -157,6 +159,8 @@ def test_without_magnetometer_samples_the_blocks_are_left_out_and_change_nothing
     assert "state: no magnetometer sample to fuse, so the hard-iron and field-error blocks left out " \
            "(nothing would move them from the prior)" in sol.notes
     assert not any("magnetometer fused as the mean" in n for n in sol.notes)
+    assert ("no magnetometer data: heading is observable only through GNSS in motion" in sol.notes) == (
+        why != "the magnetometer not used")
     inputs = prepare(ds, config)
     assert state_blocks(inputs.params)["size"] == 15
     kept = dataclasses.replace(inputs.params, mag_bias_states=True, field_error_states=True)

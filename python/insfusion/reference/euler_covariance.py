@@ -11,6 +11,7 @@ def euler_std(euler_rad: np.ndarray, P_att: np.ndarray) -> np.ndarray:
     the variance of angle i is r P r^T for its row r of
     E^-1 = [[cy/cp, sy/cp, 0], [-sy, cy, 0], [cy tp, sy tp, 1]], over the symmetric part of P."""
     _, pitch, yaw = np.asarray(euler_rad, dtype=float).T
+    P_att = np.asarray(P_att, dtype=float)
     cy, sy, cp, tp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.tan(pitch)
     P00, P11, P22 = P_att[:, 0, 0], P_att[:, 1, 1], P_att[:, 2, 2]
     P01, P02, P12 = [0.5 * (P_att[:, i, j] + P_att[:, j, i]) for i, j in ((0, 1), (0, 2), (1, 2))]
