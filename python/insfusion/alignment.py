@@ -28,6 +28,7 @@ import numpy as np
 
 from .config import Config
 from .dataset import Dataset
+from .model_field import mag_fused
 from .vectors import row_norms
 
 STILL_STD_FACTOR = 3.0          # window std <= factor x the log's quiet-window std ...
@@ -308,7 +309,7 @@ def align(ds: Dataset, config: Config, field_n_T: np.ndarray | None = None,
     yaw, std_yaw, source, heading_text = 0.0, math.pi / math.sqrt(3.0), "none", ""
     mag_usable = None
     mag = ds.mag
-    if mag is not None and config.filter.use_mag and field_n_T is not None and mag.t_s.size:
+    if mag_fused(ds, config) and field_n_T is not None:
         t_lo, t_hi = t[i0], t[i1 - 1]
         mwin = (mag.t_s >= t_lo) & (mag.t_s <= t_hi)
         if mwin.sum() < 1:

@@ -20,7 +20,7 @@ from .imu_noise import with_measured_noise
 from .increment_variance import increment_variance
 from .increments import imu_increments
 from .initial_state import dataset_hard_iron_prior_T, initial_state
-from .model_field import mag_array
+from .model_field import mag_array, mag_fused
 from .params import FilterParams, InitialState
 from .repeated_samples import without_repeated_imu_samples
 from .solution import Solution
@@ -69,7 +69,7 @@ def _without_unused_mag_blocks(config: Config, ds: Dataset) -> tuple[Config, lis
     in solution.csv) at the cost of a larger state."""
     flt = config.filter
     blocks = [name for name, on in (("hard-iron", flt.mag_bias_states), ("field-error", flt.field_error_states)) if on]
-    if not blocks or (flt.use_mag and ds.mag is not None and ds.mag.t_s.size > 0):
+    if not blocks or mag_fused(ds, config):
         return config, []
     config = config.replace(filter=replace(flt, mag_bias_states=False, field_error_states=False))
     several = len(blocks) > 1

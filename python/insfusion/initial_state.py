@@ -16,7 +16,7 @@ from .alignment import Alignment, align
 from .config import Config
 from .dataset import Dataset, DatasetError
 from .dataset import InitialState as DatasetInitialState
-from .model_field import model_field_at
+from .model_field import mag_fused, model_field_at
 from .params import InitialState
 from .reference.rotation import dcm_from_euler, dcm_from_quat, euler_from_dcm, quat_from_dcm
 
@@ -100,7 +100,7 @@ def initial_state(ds: Dataset, config: Config, blocks: dict[str, int]) -> tuple[
     g = ds.gnss
     t0 = ds.imu.t_s[0]
     k = int(np.argmin(np.abs(g.t_s - t0)))
-    field_n = model_field_at(ds, np.array([t0]))[0] if ds.mag is not None and flt.use_mag else None
+    field_n = model_field_at(ds, np.array([t0]))[0] if mag_fused(ds, config) else None
     alignment = align(ds, config, field_n, min_still_s=1.0)
     vel, std_vel, vel_how = _initial_velocity(ds, config, alignment, k)
     std_pos = float(np.nanmax(np.r_[g.std_ned_m[k], config.gnss.std_d_m]))

@@ -34,7 +34,13 @@ def model_field_at(ds: Dataset, t_s: np.ndarray, step_s: float = 10.0) -> np.nda
     return np.column_stack([np.interp(t_s, knots, field_knots[:, i]) for i in range(3)])
 
 
+def mag_fused(ds: Dataset, config: Config) -> bool:
+    """Whether a run fuses magnetometer samples: [filter] use_mag, and at least one sample."""
+    return config.filter.use_mag and ds.mag is not None and ds.mag.t_s.size > 0
+
+
 def mag_array(ds: Dataset, config: Config) -> np.ndarray:
-    if ds.mag is None or not config.filter.use_mag:
+    """The engines' magnetometer rows (t, measured field body, model field NED; T), none unless fused."""
+    if not mag_fused(ds, config):
         return np.zeros((0, 7))
     return np.ascontiguousarray(np.column_stack([ds.mag.t_s, ds.mag.field_b_T, model_field_at(ds, ds.mag.t_s)]))
