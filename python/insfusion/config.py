@@ -214,7 +214,7 @@ class SimSpec:
     start_height_m: float = _num(220.0, -500.0, 10000.0)
     start_yaw_deg: float = _num(0.0, -360.0, 360.0)
     start_time_utc: str = _text("2026-06-01T09:00:00Z")
-    duration_s: float = _num(1800.0, 0.0, lo_open=True)
+    duration_s: float = _num(1800.0, 0.0, 86400.0, lo_open=True, doc="seconds simulated, at most a day (memory grows with it)")
     mode: str = _text("urban", ("urban", "highway", "winding", "hilly", "figure8", "static"))
     initial_standstill_s: float = _num(30.0, 0.0, 3600.0, doc="standstill at the start of a mode")
     random_route: bool = _flag(True, "draw the mode's route from the seed (false: one fixed "

@@ -149,3 +149,13 @@ def test_presets_load_and_paper_gnss_split():
     assert g.horizontal_rms_m == 4.38 and g.vertical_rms_m == 5.93 and g.velocity_rms_m_s == 0.2
     assert 0.0 < g.correlated_fraction < 1.0 and g.markov_time_s > 0
     assert Config.preset("ideal").sim.error_free
+
+
+@pytest.mark.parametrize("duration_s", [0.0, -5.0, float("nan"), float("inf"), 1e12, 86400.5])
+def test_a_duration_beyond_a_day_or_not_positive_is_refused_before_anything_runs(duration_s):
+    """inf and 1e12 s used to loop without end in the route builder; a day at 100 Hz is the most
+    the simulator takes (8.6 million samples of each stream)."""
+    with pytest.raises(ConfigError, match=r"duration_s: expected a positive number of seconds up to 86400 \(one day\)"):
+        simulate(Config.preset("paper"), duration_s=duration_s)
+    with pytest.raises(ConfigError, match="duration_s"):
+        Config.from_dict({"sim": {"duration_s": duration_s}})

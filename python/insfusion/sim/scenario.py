@@ -105,14 +105,18 @@ def _initial_state(config: Config, truth: Truth, rng: np.random.Generator) -> In
                         std_position_m=sp, std_velocity_m_s=sv, std_roll_pitch_rad=srp, std_yaw_rad=syaw)
 
 
+MAX_DURATION_S = 86400.0   # a day at 100 Hz is 8.6 million samples of every stream and the truth
+
+
 def simulate(config: Config, mode: str | None = None, seed: int = 0, duration_s: float | None = None,
              route: list[Segment] | Route | None = None) -> Dataset:
     """One scenario: IMU, GNSS and magnetometer data with their truth and a perturbed initial
     state. `mode` (a built-in driving mode) or `route` (segments) override config.sim."""
     sim = config.sim
     duration = float(sim.duration_s if duration_s is None else duration_s)
-    if not duration > 0:
-        raise ConfigError(f"duration_s: expected a positive number of seconds, got {duration_s!r}")
+    if not 0 < duration <= MAX_DURATION_S:    # also refuses NaN and inf
+        raise ConfigError(f"duration_s: expected a positive number of seconds up to {MAX_DURATION_S:g} (one day), "
+                          f"got {duration_s!r}")
     start = start_time(config)
     streams = _streams(seed)
     the_route, origin = make_route(config, mode, seed, duration, route)
