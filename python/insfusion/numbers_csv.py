@@ -40,7 +40,8 @@ def write_numbers(path: str | Path, names: list[str], parts: list[np.ndarray]) -
 
     def as_written(part) -> np.ndarray:   # the part's columns as contiguous rows, float64 or int64
         a = np.asarray(part)
-        return np.ascontiguousarray(a.reshape(len(a), -1).T, dtype=np.int64 if a.dtype.kind in "iub" else np.float64)
+        a = a.reshape(a.shape[0], int(np.prod(a.shape[1:])))   # (rows, k), also for no rows
+        return np.ascontiguousarray(a.T, dtype=np.int64 if a.dtype.kind in "iub" else np.float64)
 
     columns = [c for part in parts for c in as_written(part)]
     if len(columns) != len(names):
