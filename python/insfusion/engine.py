@@ -16,6 +16,7 @@ from .config import Config
 from .dataset import Dataset
 from .dataset_checks import check_dataset
 from .gnss_noise import consider_unestimated_errors, gnss_array, unestimated_gnss_position_variance
+from .imu_coverage import within_imu_coverage
 from .imu_noise import with_measured_noise
 from .increment_variance import increment_variance
 from .increments import imu_increments
@@ -87,11 +88,12 @@ def _prepare_checked(ds: Dataset, repeat_note: str | None, config: Config, engin
                      describe: bool) -> EngineInputs:
     """prepare() of a dataset that _checked() returned."""
     imu = ds.imu
+    ds, coverage_notes = within_imu_coverage(ds, mag_fused(ds, config), config.filter.time_tolerance_s)
     config, layout_notes = _without_unused_mag_blocks(config, ds)
     config, noise_notes = with_measured_noise(config, ds, describe)
     params = config.filter_params(ds.lever_arm_b_m)
     init, how = initial_state(ds, config, state_blocks(params, engine))
-    notes = [how] + noise_notes + layout_notes + ([repeat_note] if repeat_note else [])
+    notes = [how] + noise_notes + coverage_notes + layout_notes + ([repeat_note] if repeat_note else [])
     if ds.mag is not None and ds.mag.calibrated and params.mag_bias_states:
         sigma = dataset_hard_iron_prior_T(config, ds) * 1e6
         notes.append("magnetometer samples calibrated: residual hard-iron prior "
@@ -170,6 +172,9 @@ def run(ds: Dataset, config: Config | None = None, engine: str = "cpp", smooth: 
         notes.append("magnetometer present but not used (filter.use_mag = false)")
     if ds.mag is None or ds.mag.t_s.size == 0:
         notes.append("no magnetometer data: heading is observable only through GNSS in motion")
+    if not len(inputs.gnss):
+        notes.append("no GNSS fix within the IMU's time: position and velocity from the IMU alone (free inertial), "
+                     "their 1-sigma growing without bound")
     filtered = Solution.from_engine(out, notes=notes, engine=engine)
     if not smooth:
         return filtered

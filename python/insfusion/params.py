@@ -15,6 +15,9 @@ GNSS_COLUMNS = ("t_s", "lat_rad", "lon_rad", "height_m", "vel_n_m_s", "vel_e_m_s
                 "std_n_m", "std_e_m", "std_d_m", "std_vel_n_m_s", "std_vel_e_m_s", "std_vel_d_m_s")
 MAG_COLUMNS = ("t_s", "mag_x_T", "mag_y_T", "mag_z_T", "field_n_T", "field_e_T", "field_d_T")
 
+# Measurements each engine holds ahead of the IMU (docs/algorithm.md §8; navigator.hpp kQueueCapacity).
+QUEUE_CAPACITY = 64
+
 # Columns of the per-update records both engines return (docs/algorithm.md §8).
 INNOVATION_COLUMNS = ("t_s", "kind", "status", "z0", "z1", "z2", "s0", "s1", "s2", "nis")
 KIND_GNSS_POSITION, KIND_GNSS_VELOCITY, KIND_MAG, KIND_MAG_HEADING, KIND_MAG_MAGNITUDE = 0, 1, 2, 3, 4
