@@ -121,6 +121,36 @@ def check_units(ds: Dataset) -> None:
                                    "given? (times pi/180)")
 
 
+MAX_LEVER_ARM_M = 1000.0   # the antenna's offset from the IMU: beyond a ship's length, a corrupt number
+
+
+def _check_initial(ds: Dataset) -> None:
+    """The dataset's initial state and lever arm within what a navigation on the Earth can start
+    from; the limits of the GNSS fields (FIELDS) where they apply."""
+    src, i = ds.source, ds.initial
+    arm = np.asarray(ds.lever_arm_b_m, dtype=float)
+    if arm.shape != (3,) or not np.all(np.isfinite(arm)) or np.any(np.abs(arm) > MAX_LEVER_ARM_M):
+        raise DatasetError(f"{src}: GNSS lever arm {arm.tolist()} m: expected 3 finite numbers within "
+                           f"+-{MAX_LEVER_ARM_M:g} m (body frame, from the IMU to the antenna)")
+    if i is None:
+        return
+    lat, lon = math.degrees(i.lat_rad), math.degrees(i.lon_rad)
+    if not abs(lat) < 90.0 or not abs(lon) <= 360.0:
+        raise DatasetError(f"{src}: initial state: latitude {lat:.9g}, longitude {lon:.9g} deg: expected a latitude "
+                           "strictly within +-90 deg (the NED frame has no north at a pole) and a longitude within "
+                           "+-360 deg")
+    checks = [("height_m", np.array([i.height_m]), 1e6), ("vel_ned_m_s", np.asarray(i.vel_ned_m_s, float), 1e4),
+              ("euler_rad", np.asarray(i.euler_rad, float), 4.0 * math.pi)]     # beyond: degrees given?
+    for name, v, limit in checks:
+        if v.size != (1 if name == "height_m" else 3) or not np.all(np.isfinite(v)) or np.any(np.abs(v) > limit):
+            raise DatasetError(f"{src}: initial state: {name} {v.tolist()}: expected finite values within "
+                               f"+-{limit:.4g}")
+    for name in ("std_position_m", "std_velocity_m_s", "std_roll_pitch_rad", "std_yaw_rad"):
+        sigma = getattr(i, name)
+        if sigma is not None and not (math.isfinite(sigma) and sigma > 0.0):
+            raise DatasetError(f"{src}: initial state: {name} {sigma}: expected a positive 1-sigma")
+
+
 def check_dataset(ds: Dataset) -> None:
     """Types, shapes, finiteness, magnitudes and time order of a Dataset built in memory (readers
     check their files); units told by magnitude (check_units) before any sample is called wild."""
@@ -143,6 +173,7 @@ def check_dataset(ds: Dataset) -> None:
     check_units(ds)
     for f, a in arrays:
         _check_magnitude(src, f, a)
+    _check_initial(ds)
     steps = np.diff(imu.t_s)
     if np.any(steps <= 0):
         i = int(np.flatnonzero(steps <= 0)[0]) + 1

@@ -227,3 +227,32 @@ def test_a_wrong_unit_is_told_by_its_magnitude(what, change, message):
     change(ds)
     with pytest.raises(DatasetError, match=message):
         insfusion.run(ds)
+
+
+@pytest.mark.parametrize("key,value,message", [
+    ("lat_deg", 90.0, r"initial state: latitude 90, .*strictly within \+-90 deg \(the NED frame has no north at a pole\)"),
+    ("lat_deg", 91.0, r"initial state: latitude 91, "),
+    ("lon_deg", 1000.0, r"longitude 1000 deg"),
+    ("height_m", -1e7, r"initial state: height_m \[-10000000.0\]: expected finite values within \+-1e\+06"),
+    ("vel_n_m_s", 1e6, r"initial state: vel_ned_m_s \[1000000.0, "),
+    ("yaw_deg", 1e9, r"initial state: euler_rad \[.*\]: expected finite values within \+-12.57"),
+])
+def test_an_initial_state_off_the_earth_is_refused_by_field(folder, tmp_path, key, value, message):
+    """These ran before: latitude 90 gave longitudes of 2451 deg and 3e6 m/s with exit 0."""
+    import tomllib
+    out = _copy(folder, tmp_path)
+    meta = tomllib.loads((out / "dataset.toml").read_text())
+    assert key in meta["initial"]
+    text = (out / "dataset.toml").read_text()
+    line = next(ln for ln in text.splitlines() if ln.startswith(f"{key} = "))
+    (out / "dataset.toml").write_text(text.replace(line, f"{key} = {value!r}"))
+    with pytest.raises(DatasetError, match=message):
+        insfusion.run(read_dataset(out), Config.preset("paper"))
+
+
+def test_a_lever_arm_beyond_a_ship_is_refused(folder):
+    import dataclasses
+    ds = dataclasses.replace(read_dataset(folder), lever_arm_b_m=np.array([1e7, 0.0, 0.0]))
+    with pytest.raises(DatasetError, match=r"GNSS lever arm \[10000000.0, 0.0, 0.0\] m: expected 3 finite numbers "
+                                           r"within \+-1000 m"):
+        insfusion.run(ds, Config.preset("paper"))
