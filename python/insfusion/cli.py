@@ -3,6 +3,7 @@ insfusion --cmake-dir (the installed C++ package, for find_package(insfusion))."
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -111,6 +112,17 @@ def cmd_magcal(args) -> int:
 DEBUG_HELP = "on an error, show the Python traceback instead of the one-line message"
 
 
+def _seconds(text: str) -> float:
+    """An argparse type: a finite number of seconds, zero or more."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f"expected a finite number of seconds, 0 or more, got {text!r}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="insfusion", description=__doc__)
     parser.add_argument("--cmake-dir", action="store_true",
@@ -179,7 +191,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
                    help="run length (default: the configuration's [sim] duration_s, 1800 s)")
     p.add_argument("--seed", type=int, default=1, help="first seed (run r of mode m: seed + 1000 m + r)")
-    p.add_argument("--skip", type=float, default=0.0, metavar="SECONDS",
+    p.add_argument("--skip", type=_seconds, default=0.0, metavar="SECONDS",
                    help="leave the first SECONDS of each run out of the metrics (default 0: all epochs)")
     p.add_argument("--json", default=None, metavar="FILE")
     p.add_argument("--report", default=None, metavar="DIR", help="write report.md with figures into DIR")
@@ -193,7 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("evaluate", help="metrics of a solution against a truth")
     p.add_argument("solution", metavar="SOLUTION", help="solution.csv or a folder holding it")
     p.add_argument("--truth", required=True, metavar="TRUTH", help="truth.csv or a dataset folder")
-    p.add_argument("--skip", type=float, default=0.0, metavar="SECONDS")
+    p.add_argument("--skip", type=_seconds, default=0.0, metavar="SECONDS")
     p.add_argument("--json", default=None, metavar="FILE")
     p.set_defaults(func=cmd_evaluate)
 
@@ -201,7 +213,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("solution", metavar="SOLUTION", help="solution.csv or a folder holding it")
     p.add_argument("--truth", required=True, metavar="TRUTH", help="truth.csv or a dataset folder")
     p.add_argument("--out", required=True, metavar="DIR")
-    p.add_argument("--skip", type=float, default=0.0, metavar="SECONDS")
+    p.add_argument("--skip", type=_seconds, default=0.0, metavar="SECONDS")
     p.set_defaults(func=cmd_plot)
 
     for command in sub.choices.values():   # also after the command: insfusion run ... --debug

@@ -50,6 +50,9 @@ def cmd_reproduce(args) -> int:
         raise ValueError(f"--modes: unknown mode(s) {', '.join(unknown)}; known: {', '.join(MODES)}")
     if args.jobs is not None and args.jobs < 1:
         raise ValueError(f"--jobs: expected at least 1, got {args.jobs}")
+    duration_s = config.sim.duration_s if args.duration is None else args.duration
+    if args.skip >= duration_s:
+        raise ValueError(f"--skip {args.skip:g} s leaves no epochs of runs of {duration_s:g} s")
     compare = {} if args.no_compare else {REPORT_FILTER: report_filter(config)}
     table = run_study(config, modes, args.runs, duration_s=args.duration, jobs=args.jobs,
                       scheduler=args.scheduler, seed0=args.seed, skip_s=args.skip,

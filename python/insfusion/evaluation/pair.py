@@ -33,6 +33,9 @@ def _file(path: str | Path, name: str) -> Path:
 def load_pair(solution: str | Path, truth: str | Path):
     sol_path, truth_path = _file(solution, "solution.csv"), _file(truth, "truth.csv")
     est, ref = read_trajectory(sol_path), read_trajectory(truth_path)
+    for path, traj in ((sol_path, est), (truth_path, ref)):
+        if traj.t_s.size == 0:
+            raise DatasetError(f"{path}: no epochs (a header line and no rows)")
     cols = read_csv_columns(sol_path, ["t_s"], STD_COLUMNS + EXTRA_STD_COLUMNS + BIAS_COLUMNS + BIAS_STD_COLUMNS)
     inn_path = sol_path.parent / "innovations.csv"
     inn = None
@@ -47,13 +50,17 @@ def evaluate_files(solution: str | Path, truth: str | Path, skip_s: float = 0.0)
     """{"metrics": {row: {rms, max, p95}}, "nees": {...} or None, "epochs": N, ...}."""
     est, ref, cols, inn = load_pair(solution, truth)
     err = nav_errors(est, ref)
+    span_s = float(err.t_s[-1] - err.t_s[0])
+    kept = err.t_s >= err.t_s[0] + skip_s   # the metrics' epochs, and the NEES's
+    if not kept.any():
+        raise ValueError(f"--skip {skip_s:g} s leaves no epochs (the solution spans {span_s:.1f} s)")
     out = {"metrics": {k: {s: v[s] for s in ("rms", "max", "p95")} for k, v in metrics_from_errors(err, skip_s).items()},
-           "epochs": int(err.t_s.size), "duration_s": float(err.t_s[-1] - err.t_s[0])}
+           "epochs": int(err.t_s.size), "duration_s": span_s}
     std = _std_columns(cols, est.t_s.size)
     out["nees"] = None
     if std is not None:
         ne = nees_diagonal(err, *std)
-        out["nees"] = {k: float(np.nanmean(v)) for k, v in ne.items()}
+        out["nees"] = {k: float(np.nanmean(v[kept])) for k, v in ne.items()}
         out["nees_note"] = "from the 1-sigma columns (diagonal covariance), attitude in Euler angles"
     return out, (err, est, ref, std, cols, inn)
 
