@@ -130,6 +130,19 @@ class MagCalibration:
             f'source = "{self.source}"', ""])
 
 
+MAX_HARD_IRON_UT = 1000.0   # 1 mT, as the dataset checks' largest field: beyond it a corrupt number
+
+
+def _calibration_numbers(path: Path, key: str, value, shape: tuple[int, ...], expected: str) -> np.ndarray:
+    """A CAL.toml entry as a float array of `shape`: finite real numbers, no booleans."""
+    flat = np.ravel(np.array(value, dtype=object)) if isinstance(value, list) else None
+    ok = (flat is not None and flat.size == int(np.prod(shape))
+          and all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in flat))
+    if not ok:
+        raise DatasetError(f"{path}: [mag_calibration] {key}: expected {expected} finite numbers, got {value!r}")
+    return np.array(flat, dtype=float).reshape(shape)
+
+
 def read_calibration(path: str | Path) -> MagCalibration:
     """A CAL.toml written by `insfusion magcal` (or by hand: hard_iron_uT and soft_iron)."""
     from .toml_file import read_toml
@@ -138,31 +151,38 @@ def read_calibration(path: str | Path) -> MagCalibration:
     table = data.get("mag_calibration")
     if not isinstance(table, dict):
         raise DatasetError(f"{path}: expected a [mag_calibration] table")
+    if set(data) != {"mag_calibration"}:
+        raise DatasetError(f"{path}: unknown table(s) or key(s) {', '.join(sorted(set(data) - {'mag_calibration'}))}; "
+                           "expected [mag_calibration] only")
     known = {"hard_iron_uT", "hard_iron_std_uT", "soft_iron", "determined", "undetermined", "residual_rms_uT",
              "samples", "coverage", "source", "method"}
     unknown = set(table) - known
     if unknown:
         raise DatasetError(f"{path}: [mag_calibration] unknown key(s) {', '.join(sorted(unknown))}; known: "
                            f"{', '.join(sorted(known))}")
-    try:
-        b = np.array(table["hard_iron_uT"], dtype=float).reshape(3) * UT
-        S = np.array(table.get("soft_iron", np.eye(3).tolist()), dtype=float).reshape(3, 3)
-    except (KeyError, ValueError, TypeError):
-        raise DatasetError(f"{path}: [mag_calibration] expected hard_iron_uT = [x, y, z] and soft_iron = 3 rows of 3 "
-                           "numbers") from None
-    if not (np.all(np.isfinite(b)) and np.all(np.isfinite(S))):
-        raise DatasetError(f"{path}: [mag_calibration] values must be finite")
+    if "hard_iron_uT" not in table:
+        raise DatasetError(f"{path}: [mag_calibration] hard_iron_uT: missing (expected [x, y, z] in uT)")
+    b = _calibration_numbers(path, "hard_iron_uT", table["hard_iron_uT"], (3,), "[x, y, z] in uT: 3")
+    S = _calibration_numbers(path, "soft_iron", table.get("soft_iron", np.eye(3).tolist()), (3, 3), "3 rows of 3")
+    if np.any(np.abs(b) > MAX_HARD_IRON_UT):
+        raise DatasetError(f"{path}: [mag_calibration] hard_iron_uT {b.tolist()}: expected offsets within "
+                           f"+-{MAX_HARD_IRON_UT:g} uT")
+    b = b * UT
     singular = np.linalg.svd(S, compute_uv=False)
     if np.linalg.det(S) <= 0 or singular.min() < 0.5 or singular.max() > 2.0:
         raise DatasetError(f"{path}: [mag_calibration] soft_iron must be a proper 3x3 matrix (positive determinant) "
                            f"with singular values between 0.5 and 2, got {', '.join(f'{v:.3g}' for v in singular)}")
     std = {}
     if "hard_iron_std_uT" in table:
-        try:
-            std = dict(zip(("hard_iron_x", "hard_iron_y", "hard_iron_z"),
-                           np.array(table["hard_iron_std_uT"], dtype=float).reshape(3) * UT))
-        except (ValueError, TypeError):
-            raise DatasetError(f"{path}: [mag_calibration] hard_iron_std_uT: expected [x, y, z]") from None
+        sigma = _calibration_numbers(path, "hard_iron_std_uT", table["hard_iron_std_uT"], (3,), "[x, y, z] in uT: 3")
+        if not np.all((sigma > 0.0) & (sigma <= MAX_HARD_IRON_UT)):
+            raise DatasetError(f"{path}: [mag_calibration] hard_iron_std_uT {sigma.tolist()}: expected positive "
+                               f"1-sigma up to {MAX_HARD_IRON_UT:g} uT")
+        std = dict(zip(("hard_iron_x", "hard_iron_y", "hard_iron_z"), sigma * UT))
+    for key in ("determined", "undetermined"):
+        names = table.get(key, [])
+        if not (isinstance(names, list) and all(isinstance(n, str) for n in names)):
+            raise DatasetError(f"{path}: [mag_calibration] {key}: expected a list of parameter names, got {names!r}")
     return MagCalibration(hard_iron_T=b, soft_iron=S, determined=list(table.get("determined", [])),
                           undetermined=list(table.get("undetermined", [])), std=std,
                           source=str(table.get("source", path)))

@@ -210,3 +210,28 @@ def test_calibrate_dataset_against_the_attitude_on_a_simulated_drive():
         return np.degrees(np.sqrt(np.mean(err.euler_rad[err.t_s >= err.t_s[0] + 120.0, 2] ** 2)))
     clean = heading_rms_deg(insfusion.simulate(clean_config, mode="figure8", seed=2, duration_s=600), clean_config)
     assert heading_rms_deg(apply_calibration(ds, cal), config) < 1.6 * clean
+
+
+GOOD_CALIBRATION = "[mag_calibration]\nhard_iron_uT = [1.0, -2.0, 0.5]\nsoft_iron = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n"
+
+
+@pytest.mark.parametrize("edit,message", [
+    ("hard_iron_uT = [true, false, true]", r"hard_iron_uT: expected \[x, y, z\] in uT: 3 finite numbers"),
+    ("hard_iron_uT = [1e5, 0, 0]", r"hard_iron_uT \[100000.0, 0.0, 0.0\]: expected offsets within \+-1000 uT"),
+    ("hard_iron_uT = [1.0, -2.0, 0.5]\nhard_iron_std_uT = [nan, 1, 1]", r"hard_iron_std_uT: expected"),
+    ("hard_iron_uT = [1.0, -2.0, 0.5]\nhard_iron_std_uT = [-1, 1, 1]", r"hard_iron_std_uT \[-1.0, 1.0, 1.0\]: "
+                                                                       r"expected positive 1-sigma"),
+    ("hard_iron_uT = [1.0, -2.0, 0.5]\ndetermined = 5", r"determined: expected a list of parameter names, got 5"),
+    ("hard_iron_uT = [1.0, -2.0, 0.5]\n[other]\nx = 1", r"unknown table\(s\) or key\(s\) other; expected "
+                                                         r"\[mag_calibration\] only"),
+])
+def test_a_calibration_file_is_checked_entry_by_entry(tmp_path, edit, message):
+    """Each of these was taken before: booleans as 1 and 0, a 0.1 T offset (then blamed on the
+    dataset), a NaN or negative 1-sigma (NaN failed later without naming the file), an integer
+    for a list (a TypeError), an unrelated table."""
+    path = tmp_path / "cal.toml"
+    path.write_text(GOOD_CALIBRATION.replace("hard_iron_uT = [1.0, -2.0, 0.5]", edit))
+    with pytest.raises(ValueError, match=rf"cal.toml: (\[mag_calibration\] )?{message}"):
+        read_calibration(path)
+    path.write_text(GOOD_CALIBRATION)
+    assert read_calibration(path).hard_iron_T.tolist() == pytest.approx([1e-6, -2e-6, 0.5e-6])
