@@ -133,6 +133,18 @@ class MagCalibration:
 MAX_HARD_IRON_UT = 1000.0   # 1 mT, as the dataset checks' largest field: beyond it a corrupt number
 
 
+def calibration_problem(hard_iron_uT: np.ndarray, soft_iron: np.ndarray) -> str | None:
+    """What makes a calibration one no installation has, or None: an offset beyond
+    MAX_HARD_IRON_UT, or a soft iron that is not a proper matrix scaling by 0.5 to 2."""
+    if np.any(np.abs(hard_iron_uT) > MAX_HARD_IRON_UT):
+        return f"hard_iron_uT {np.asarray(hard_iron_uT).tolist()}: expected offsets within +-{MAX_HARD_IRON_UT:g} uT"
+    singular = np.linalg.svd(soft_iron, compute_uv=False)
+    if np.linalg.det(soft_iron) <= 0 or singular.min() < 0.5 or singular.max() > 2.0:
+        return ("soft_iron must be a proper 3x3 matrix (positive determinant) with singular values between 0.5 "
+                f"and 2, got {', '.join(f'{v:.3g}' for v in singular)}")
+    return None
+
+
 def _calibration_numbers(path: Path, key: str, value, shape: tuple[int, ...], expected: str) -> np.ndarray:
     """A CAL.toml entry as a float array of `shape`: finite real numbers, no booleans."""
     flat = np.ravel(np.array(value, dtype=object)) if isinstance(value, list) else None
@@ -164,14 +176,10 @@ def read_calibration(path: str | Path) -> MagCalibration:
         raise DatasetError(f"{path}: [mag_calibration] hard_iron_uT: missing (expected [x, y, z] in uT)")
     b = _calibration_numbers(path, "hard_iron_uT", table["hard_iron_uT"], (3,), "[x, y, z] in uT: 3")
     S = _calibration_numbers(path, "soft_iron", table.get("soft_iron", np.eye(3).tolist()), (3, 3), "3 rows of 3")
-    if np.any(np.abs(b) > MAX_HARD_IRON_UT):
-        raise DatasetError(f"{path}: [mag_calibration] hard_iron_uT {b.tolist()}: expected offsets within "
-                           f"+-{MAX_HARD_IRON_UT:g} uT")
+    problem = calibration_problem(b, S)
+    if problem:
+        raise DatasetError(f"{path}: [mag_calibration] {problem}")
     b = b * UT
-    singular = np.linalg.svd(S, compute_uv=False)
-    if np.linalg.det(S) <= 0 or singular.min() < 0.5 or singular.max() > 2.0:
-        raise DatasetError(f"{path}: [mag_calibration] soft_iron must be a proper 3x3 matrix (positive determinant) "
-                           f"with singular values between 0.5 and 2, got {', '.join(f'{v:.3g}' for v in singular)}")
     std = {}
     if "hard_iron_std_uT" in table:
         sigma = _calibration_numbers(path, "hard_iron_std_uT", table["hard_iron_std_uT"], (3,), "[x, y, z] in uT: 3")
@@ -257,7 +265,8 @@ def _posterior_sigmas(m, F, p, free, sigma_T) -> np.ndarray:
 def _coverage(m: np.ndarray, F: np.ndarray) -> tuple[float, tuple[float, float, float]]:
     """Share of 32 evenly spread directions (a Fibonacci sphere) that at least 0.5 % of the samples
     are nearest to, and the eigenvalues of the scatter of the unit directions."""
-    u = m / np.linalg.norm(m, axis=1, keepdims=True)
+    norm = np.linalg.norm(m, axis=1)
+    u = m[norm > 0] / norm[norm > 0, None]      # a zero sample has no direction
     k = np.arange(32) + 0.5
     z = 1.0 - 2.0 * k / 32
     phi = math.pi * (1.0 + math.sqrt(5.0)) * k
@@ -291,7 +300,8 @@ def calibrate(field_b_T: np.ndarray, strength_T: np.ndarray, noise_T: float = 0.
     # anywhere along the degenerate direction, and the fit could fall into the far root).
     A = np.column_stack([2.0 * m, -np.ones(len(m))])
     p = np.zeros(9)
-    if np.linalg.cond(A / np.linalg.norm(A, axis=0)) < 1e3:
+    scale = np.linalg.norm(A, axis=0)   # a column of zeros (an axis that never reads): not well posed
+    if np.all(scale > 0) and np.linalg.cond(A / scale) < 1e3:
         sol, *_ = np.linalg.lstsq(A, np.einsum("ij,ij->i", m, m) - F**2, rcond=None)
         if np.all(np.abs(sol[:3]) < 5 * PRIOR_HARD_IRON_T):
             p[:3] = sol[:3]
@@ -409,12 +419,26 @@ def calibrate_dataset(ds: Dataset, noise_T: float = 0.4e-6, method: str = "auto"
         raise CalibrationError(f"{ds.source}: no magnetometer samples to calibrate")
     if method not in ("auto", "attitude", "strength"):
         raise ValueError(f"method: expected auto, attitude or strength, got {method!r}")
-    if method == "attitude" or (method == "auto" and ds.gnss is not None):
-        if ds.gnss is None:
-            raise CalibrationError(f"{ds.source}: the attitude fit needs GNSS (for the heading); use the strength fit")
-        from .config import Config
-        model_b, sigma = _attitude_at_mag(ds, config or Config.preset("paper"))
-        rate_hz = (ds.mag.t_s.size - 1) / (ds.mag.t_s[-1] - ds.mag.t_s[0]) if ds.mag.t_s.size > 1 else 1.0
-        return calibrate_with_attitude(ds.mag.field_b_T, model_b, sigma, rate_hz, noise_T=noise_T, source=ds.source)
-    strength = np.linalg.norm(model_field_at(ds, ds.mag.t_s), axis=1)
-    return calibrate(ds.mag.field_b_T, strength, noise_T=noise_T, source=ds.source)
+    strongest_uT = float(np.max(np.linalg.norm(ds.mag.field_b_T, axis=1))) / UT
+    if not strongest_uT > 1.0:
+        raise CalibrationError(f"{ds.source}: the magnetometer reads no field (|m| at most {strongest_uT:.3g} uT in "
+                               f"all {ds.mag.t_s.size} samples): nothing to fit")
+    try:
+        if method == "attitude" or (method == "auto" and ds.gnss is not None):
+            if ds.gnss is None:
+                raise CalibrationError(f"{ds.source}: the attitude fit needs GNSS (for the heading); use the strength fit")
+            from .config import Config
+            model_b, sigma = _attitude_at_mag(ds, config or Config.preset("paper"))
+            rate_hz = (ds.mag.t_s.size - 1) / (ds.mag.t_s[-1] - ds.mag.t_s[0]) if ds.mag.t_s.size > 1 else 1.0
+            cal = calibrate_with_attitude(ds.mag.field_b_T, model_b, sigma, rate_hz, noise_T=noise_T, source=ds.source)
+        else:
+            strength = np.linalg.norm(model_field_at(ds, ds.mag.t_s), axis=1)
+            cal = calibrate(ds.mag.field_b_T, strength, noise_T=noise_T, source=ds.source)
+    except np.linalg.LinAlgError as exc:
+        raise CalibrationError(f"{ds.source}: the magnetometer's samples support no fit ({exc}): a stuck, saturated "
+                               "or wild sensor?") from None
+    problem = calibration_problem(cal.hard_iron_T / UT, cal.soft_iron)
+    if problem:
+        raise CalibrationError(f"{ds.source}: the fit is no calibration a real installation has ({problem}): a "
+                               "stuck, saturated or wild magnetometer?")
+    return cal

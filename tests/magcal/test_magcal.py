@@ -235,3 +235,27 @@ def test_a_calibration_file_is_checked_entry_by_entry(tmp_path, edit, message):
         read_calibration(path)
     path.write_text(GOOD_CALIBRATION)
     assert read_calibration(path).hard_iron_T.tolist() == pytest.approx([1e-6, -2e-6, 0.5e-6])
+
+
+@pytest.fixture(scope="module")
+def figure8():
+    config = insfusion.Config.preset("paper")
+    return insfusion.simulate(config, mode="figure8", seed=4, duration_s=150.0)
+
+
+@pytest.mark.parametrize("reading,message", [
+    ("zero", r"the magnetometer reads no field \(\|m\| at most 0 uT in all \d+ samples\): nothing to fit"),
+    ("stuck", r"the fit is no calibration a real installation has \(soft_iron must be .* between 0.5 and 2"),
+    ("one axis", r"the fit is no calibration a real installation has|support no fit|determine none"),
+])
+def test_a_dead_or_stuck_magnetometer_is_refused_with_a_reason(figure8, reading, message):
+    """magcal wrote a calibration that `run --mag-calibration` then refused (a stuck sensor), or
+    stopped with numpy's "Eigenvalues did not converge" (all zeros): now one reason, before writing."""
+    field = np.zeros_like(figure8.mag.field_b_T)
+    if reading == "stuck":
+        field[:] = [17e-6, 2e-6, 49e-6]
+    elif reading == "one axis":
+        field[:, 0] = np.where(np.arange(len(field)) % 2, 1e-3, -1e-3)
+    ds = dataclasses.replace(figure8, mag=dataclasses.replace(figure8.mag, field_b_T=field))
+    with pytest.raises(CalibrationError, match=message):
+        calibrate_dataset(ds)
