@@ -192,7 +192,11 @@ def read_csv_columns(path: Path, required: list[str], optional: list[str] = ()) 
                            f"{', '.join(required)}")
     header_end = raw.find(b"\n")
     first_line = decode_text(path, raw if header_end < 0 else raw[:header_end], DatasetError, expected)
-    header = [c.strip() for c in first_line.rstrip("\r").split(",")]
+    header = [c.strip() for c in first_line.rstrip("\r").removeprefix("\ufeff").split(",")]   # a spreadsheet's BOM
+    twice = sorted({c for c in header if header.count(c) > 1})
+    if twice:
+        raise DatasetError(f"{path}: line 1: column(s) {', '.join(twice)} named more than once; the header has "
+                           f"{', '.join(header)}")
     missing = [c for c in required if c not in header]
     if missing:
         raise DatasetError(f"{path}: line 1: missing column(s) {', '.join(missing)}; "
@@ -216,6 +220,8 @@ def read_csv_columns(path: Path, required: list[str], optional: list[str] = ()) 
                 data[i, j] = math.nan
                 continue
             try:
+                if "_" in cell:          # Python's float reads 1_0 as 10: not a number in a CSV
+                    raise ValueError(cell)
                 value = float(cell)
             except ValueError:
                 raise DatasetError(f"{path}: line {i + 2}, column {col}: expected a number, "
