@@ -329,10 +329,27 @@ def test_the_fast_yaml_reading_is_the_pure_python_one(tmp_path, monkeypatch):
     if getattr(yaml, "CSafeLoader", None) is None:
         pytest.skip("this PyYAML has no libyaml: the pure-Python loader is the only one")
 
-    def no_pure_python(_text):
-        raise AssertionError("the pure-Python loader was used for a document libyaml reads")
-    monkeypatch.setattr(yaml, "safe_load", no_pure_python)
-    assert _load_yaml(yaml, text) == expected                 # by libyaml alone
+    used, load = [], yaml.load
+
+    def recording(stream, Loader):
+        used.append(Loader)
+        return load(stream, Loader=Loader)
+    monkeypatch.setattr(yaml, "load", recording)
+    assert _load_yaml(yaml, text) == expected
+    assert len(used) == 1 and issubclass(used[0], yaml.CSafeLoader)     # by libyaml alone
+
+
+def test_floats_without_a_dot_are_numbers_as_in_kf_gins(tmp_path):
+    """yaml-cpp (KF-GINS) reads 6e-1 as 0.6; PyYAML's YAML 1.1 reads it as a string, which made a
+    valid KF-GINS configuration fail ("expected a list of 3 finite numbers, got ['6e-1', ...]")."""
+    import yaml
+    from insfusion.io.kfgins import _load_yaml
+    assert _load_yaml(yaml, "arw: [ 6e-1, 6E-1, -1e+7 ]\nx: [1.5e2, 7]") == {"arw": [0.6, 0.6, -1e7], "x": [150.0, 7]}
+    files = write_kfgins(synthetic_dataset(), tmp_path)
+    text = files["config"].read_text()
+    line = next(ln for ln in text.splitlines() if ln.startswith("antlever:"))
+    files["config"].write_text(text.replace(line, "antlever: [ 1e-1, 0, 0 ]"))
+    assert read_kfgins(config=files["config"]).lever_arm_b_m.tolist() == [0.1, 0.0, 0.0]
 
 
 def test_exported_random_walks_hold_the_vibration_in_quadrature():

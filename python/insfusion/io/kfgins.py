@@ -323,18 +323,31 @@ def _yaml(path: Path) -> dict:
     return cfg
 
 
+# YAML 1.2's exponent floats that YAML 1.1 (PyYAML) reads as strings, without a dot or without the
+# exponent's sign (6e-1, 1.5e2, 1e7): KF-GINS's yaml-cpp reads them as numbers
+_FLOAT_WITHOUT_DOT = re.compile(r"^[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)[eE][-+]?[0-9]+$")
+
+
+def _loader(yaml, base):
+    """`base` (a PyYAML safe loader) that also reads those YAML 1.2 floats as floats."""
+    class KfginsLoader(base):
+        pass
+    KfginsLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_WITHOUT_DOT, list("-+.0123456789"))
+    return KfginsLoader
+
+
 def _load_yaml(yaml, text: str):
     """The document, by libyaml's safe loader where PyYAML has it (its wheels do): 1 ms for a
     KF-GINS configuration against 10 ms in pure Python. A document it refuses is read again in pure
     Python, whose error shows the line and names the character or alias (libyaml's gives only the
-    position), and whose reading stands if it accepts the document."""
+    position), and whose reading stands if it accepts the document. Both read 6e-1 as KF-GINS does."""
     fast = getattr(yaml, "CSafeLoader", None)
     if fast is not None:
         try:
-            return yaml.load(text, Loader=fast)
+            return yaml.load(text, Loader=_loader(yaml, fast))
         except yaml.YAMLError:
             pass
-    return yaml.safe_load(text)
+    return yaml.load(text, Loader=_loader(yaml, yaml.SafeLoader))
 
 
 def _finite(x) -> bool:
