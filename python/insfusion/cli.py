@@ -54,6 +54,8 @@ def cmd_simulate(args) -> int:
 def cmd_run(args) -> int:
     from .engine import run
     from .io import describe, load
+    if Path(args.out).exists() and not Path(args.out).is_dir():   # refused before the run, not after it
+        raise ValueError(f"--out {args.out}: a file; expected a folder for solution.csv, innovations.csv and summary.txt")
     options = {}
     if args.mounting_rpy_deg is not None:
         options["mounting_rpy_deg"] = tuple(args.mounting_rpy_deg)

@@ -256,3 +256,35 @@ def test_a_lever_arm_beyond_a_ship_is_refused(folder):
     with pytest.raises(DatasetError, match=r"GNSS lever arm \[10000000.0, 0.0, 0.0\] m: expected 3 finite numbers "
                                            r"within \+-1000 m"):
         insfusion.run(ds, Config.preset("paper"))
+
+
+def test_a_spreadsheets_byte_order_mark_is_read_past(folder, tmp_path):
+    f = _copy(folder, tmp_path)
+    (f / "imu.csv").write_bytes(b"\xef\xbb\xbf" + (f / "imu.csv").read_bytes())
+    np.testing.assert_array_equal(read_dataset(f).imu.t_s, read_dataset(folder).imu.t_s)
+
+
+def test_a_column_named_twice_is_refused(folder, tmp_path):
+    """Before, the first of the two was used without a word."""
+    f = _copy(folder, tmp_path)
+    lines = (f / "imu.csv").read_text().splitlines()
+    lines = [lines[0] + ",gyro_x_rad_s"] + [ln + ",999" for ln in lines[1:]]
+    (f / "imu.csv").write_text("\n".join(lines) + "\n")
+    with pytest.raises(DatasetError, match=r"imu\.csv: line 1: column\(s\) gyro_x_rad_s named more than once"):
+        read_dataset(f)
+
+
+def test_a_number_with_an_underscore_is_not_a_number(folder, tmp_path):
+    """Python's float reads 1_0 as 10."""
+    f = _copy(folder, tmp_path)
+    _set_cell(f / "imu.csv", 5, 2, "1_0")
+    with pytest.raises(DatasetError, match=r"imu\.csv: line 6, column gyro_y_rad_s: expected a number, got '1_0'"):
+        read_dataset(f)
+
+
+def test_out_naming_a_file_is_refused_before_the_run(folder, tmp_path, capsys):
+    target = tmp_path / "a_file"
+    target.write_text("x")
+    assert cli.main(["run", str(folder), "--out", str(target)]) == 2
+    assert f"--out {target}: a file; expected a folder" in capsys.readouterr().err
+    assert target.read_text() == "x"
