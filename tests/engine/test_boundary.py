@@ -55,9 +55,10 @@ def test_missing_column_names_file_and_column(folder, tmp_path):
 
 def test_bad_number_names_line_and_column(folder, tmp_path):
     f = _copy(folder, tmp_path)
-    _set_cell(f / "gnss.csv", 3, 1, "north")
-    with pytest.raises(DatasetError, match=r"gnss\.csv: line 4, column lat_deg: expected a number, got 'north'"):
-        read_dataset(f)
+    for cell in ("north", "1_0"):      # Python's float reads 1_0 as 10: not a number in a CSV
+        _set_cell(f / "gnss.csv", 3, 1, cell)
+        with pytest.raises(DatasetError, match=rf"gnss\.csv: line 4, column lat_deg: expected a number, got '{cell}'"):
+            read_dataset(f)
 
 
 def test_time_going_backwards_names_the_line(folder, tmp_path):
@@ -271,14 +272,6 @@ def test_a_column_named_twice_is_refused(folder, tmp_path):
     lines = [lines[0] + ",gyro_x_rad_s"] + [ln + ",999" for ln in lines[1:]]
     (f / "imu.csv").write_text("\n".join(lines) + "\n")
     with pytest.raises(DatasetError, match=r"imu\.csv: line 1: column\(s\) gyro_x_rad_s named more than once"):
-        read_dataset(f)
-
-
-def test_a_number_with_an_underscore_is_not_a_number(folder, tmp_path):
-    """Python's float reads 1_0 as 10."""
-    f = _copy(folder, tmp_path)
-    _set_cell(f / "imu.csv", 5, 2, "1_0")
-    with pytest.raises(DatasetError, match=r"imu\.csv: line 6, column gyro_y_rad_s: expected a number, got '1_0'"):
         read_dataset(f)
 
 
