@@ -139,10 +139,10 @@ def _check_initial(ds: Dataset) -> None:
         raise DatasetError(f"{src}: initial state: latitude {lat:.9g}, longitude {lon:.9g} deg: expected a latitude "
                            "strictly within +-90 deg (the NED frame has no north at a pole) and a longitude within "
                            "+-360 deg")
-    checks = [("height_m", np.array([i.height_m]), 1e6), ("vel_ned_m_s", np.asarray(i.vel_ned_m_s, float), 1e4),
-              ("euler_rad", np.asarray(i.euler_rad, float), 4.0 * math.pi)]     # beyond: degrees given?
-    for name, v, limit in checks:
-        if v.size != (1 if name == "height_m" else 3) or not np.all(np.isfinite(v)) or np.any(np.abs(v) > limit):
+    checks = [("height_m", np.array([i.height_m]), 1, 1e6), ("vel_ned_m_s", np.asarray(i.vel_ned_m_s, float), 3, 1e4),
+              ("euler_rad", np.asarray(i.euler_rad, float), 3, 4.0 * math.pi)]     # beyond: degrees given?
+    for name, v, size, limit in checks:
+        if v.size != size or not np.all(np.isfinite(v)) or np.any(np.abs(v) > limit):
             raise DatasetError(f"{src}: initial state: {name} {v.tolist()}: expected finite values within "
                                f"+-{limit:.4g}")
     for name in ("std_position_m", "std_velocity_m_s", "std_roll_pitch_rad", "std_yaw_rad"):
